@@ -36,6 +36,7 @@ import jax
 import jax.numpy as jnp
 
 from softlanding.core.rotations import R_r, tilt_angle
+from softlanding.core.smalllinalg import mv
 from softlanding.quadrotor import ekf
 from softlanding.quadrotor.controller import (
     ControllerParams,
@@ -46,7 +47,6 @@ from softlanding.quadrotor.controller import (
     init_state,
 )
 from softlanding.quadrotor.plant import ATT, POS, RATE, VEL, PlantParams, dynamics, euler_accel
-from softlanding.quadrotor.smalllinalg import mv
 
 #: status codes (``SimOutput.status``)
 STATUS = {0: "running", 1: "touchdown", 2: "crash", 3: "tip_over", 4: "non_finite", 5: "timeout"}

@@ -45,10 +45,10 @@ import numpy as np
 
 from softlanding.core.lqr import lqr
 from softlanding.core.rotations import R_r, R_r_dot
+from softlanding.core.smalllinalg import mv
 from softlanding.quadrotor import ekf, rbf
 from softlanding.quadrotor.plant import allocation_matrix, euler_accel
 from softlanding.quadrotor.reference import RefParams, ref_state
-from softlanding.quadrotor.smalllinalg import mv
 
 CONTROLLERS = ("adaptive", "di", "pid")
 RULES = ("robust", "paper")

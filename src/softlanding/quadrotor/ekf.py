@@ -24,8 +24,8 @@ import jax
 import jax.numpy as jnp
 
 from softlanding.core.rotations import R_r
+from softlanding.core.smalllinalg import mm, mv, spd_solve
 from softlanding.quadrotor.plant import euler_accel
-from softlanding.quadrotor.smalllinalg import mm, mv, spd_solve
 
 
 class EKFParams(NamedTuple):

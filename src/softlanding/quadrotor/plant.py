@@ -27,7 +27,7 @@ import jax
 import jax.numpy as jnp
 
 from softlanding.core.rotations import R_r, R_r_dot, R_r_inv, R_t
-from softlanding.quadrotor.smalllinalg import mv
+from softlanding.core.smalllinalg import mv
 
 POS, VEL, ATT, RATE = slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12)
 NX = 12

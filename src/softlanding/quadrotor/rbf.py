@@ -38,7 +38,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from softlanding.quadrotor.smalllinalg import mm, spd_solve
+from softlanding.core.smalllinalg import mm, spd_solve
 
 
 class RBFParams(NamedTuple):

@@ -1,8 +1,10 @@
 """Small dense linear algebra written out in plain array operations.
 
 For n <= ~8, an unrolled Cholesky factorisation fuses into a handful of XLA kernels, whereas
-``jnp.linalg.solve`` dispatches LAPACK calls whose fixed cost dominates a 1 kHz control step.
-Only for symmetric positive-definite systems (innovation covariances, Woodbury cores, P).
+``jnp.linalg.solve`` dispatches LAPACK calls whose fixed cost dominates a 1 kHz control step
+(and, being a custom call, keeps XLA CPU from compiling a small loop around it into one
+function). Only for symmetric positive-definite systems (innovation covariances, Woodbury
+cores, P, the G-MPSP ``A_lambda``).
 """
 
 from __future__ import annotations
@@ -30,10 +32,9 @@ def cholesky(A: jax.Array) -> jax.Array:
     return jnp.stack([jnp.stack([L[i][j] if j <= i else zero for j in range(n)]) for i in range(n)])
 
 
-def spd_solve(A: jax.Array, B: jax.Array) -> jax.Array:
-    """Solve ``A X = B`` for SPD ``A`` (n, n), ``B`` (n,) or (n, k) (Cholesky, substitution)."""
-    L = cholesky(A)
-    n = A.shape[0]
+def cholesky_solve(L: jax.Array, B: jax.Array) -> jax.Array:
+    """Solve ``L L^T X = B`` given the lower factor ``L`` (n, n); ``B`` (n,) or (n, k)."""
+    n = L.shape[0]
     vec = B.ndim == 1
     Bm = B[:, None] if vec else B
     y = []
@@ -50,6 +51,11 @@ def spd_solve(A: jax.Array, B: jax.Array) -> jax.Array:
         x[i] = s / L[i, i]
     X = jnp.stack(x)
     return X[:, 0] if vec else X
+
+
+def spd_solve(A: jax.Array, B: jax.Array) -> jax.Array:
+    """Solve ``A X = B`` for SPD ``A`` (n, n), ``B`` (n,) or (n, k) (Cholesky, substitution)."""
+    return cholesky_solve(cholesky(A), B)
 
 
 def mm(A: jax.Array, B: jax.Array) -> jax.Array:
