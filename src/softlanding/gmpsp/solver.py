@@ -90,6 +90,7 @@ import jax.numpy as jnp
 import jax.scipy.linalg
 import numpy as np
 
+from softlanding.core import smalllinalg
 from softlanding.core.integrators import rk4_step
 
 Dynamics = Callable[[Any, jax.Array, jax.Array, Any], jax.Array]
@@ -261,13 +262,36 @@ def sensitivities(
     recursion ``W_N = dh/dx``, ``W_k = W_{k+1} Phi_k`` (discrete eqs. 1.36, 1.37, 1.39)."""
     Phi, G = discrete_jacobians(problem, t, x, u, params)
     WN = jax.jacfwd(problem.output)(x[-1], params)
+    n = Phi.shape[1]
+    J = jnp.concatenate([Phi, G], axis=2)  # (N, n, n + m): one product per step
 
-    def back(W, inp):
-        Phik, Gk = inp
-        return W @ Phik, W @ Gk
+    def back(W, Jk):
+        # W @ [Phi_k | G_k] as a broadcast multiply-sum: XLA CPU runs tiny matrix
+        # products inside a loop far slower (about 10x) as dot kernels
+        WJ = jnp.sum(W[:, :, None] * Jk[None, :, :], axis=1)
+        return WJ[:, :n], WJ[:, n:]
 
-    _, B = jax.lax.scan(back, WN, (Phi, G), reverse=True, unroll=unroll)
+    _, B = jax.lax.scan(back, WN, J, reverse=True, unroll=unroll)
     return B / jnp.diff(t)[:, None, None]
+
+
+# outputs up to this size use the unrolled factorisation (no LAPACK custom call, so XLA CPU
+# can compile the whole iteration loop into one function); larger ones use LAPACK
+_UNROLLED_MAX_OUTPUTS = 12
+
+
+def _cholesky(A: jax.Array) -> jax.Array:
+    """Lower Cholesky factor (NaN entries when ``A`` is not positive definite)."""
+    if A.shape[0] <= _UNROLLED_MAX_OUTPUTS:
+        return smalllinalg.cholesky(A)
+    return jnp.linalg.cholesky(A)
+
+
+def _cholesky_solve(L: jax.Array, b: jax.Array) -> jax.Array:
+    """Solve ``L L^T x = b``."""
+    if L.shape[0] <= _UNROLLED_MAX_OUTPUTS:
+        return smalllinalg.cholesky_solve(L, b)
+    return jax.scipy.linalg.cho_solve((L, True), b)
 
 
 def _cost(u: jax.Array, R: jax.Array, dt: jax.Array) -> jax.Array:
@@ -328,12 +352,12 @@ def make_solve(problem: Problem, options: Options = Options()) -> Callable[..., 
             As = A * dinv[:, None] * dinv[None, :]
             # Cholesky of the scaled (unit-diagonal) matrix: fails (NaN) or has a tiny pivot
             # when A_lambda is singular; rcond ~ (min pivot / max pivot)^2
-            L = jnp.linalg.cholesky(As)
+            L = _cholesky(As)
             piv = jnp.diag(L)
             rcond = (jnp.min(piv) / jnp.max(piv)) ** 2
             singular = (~ok_d) | ~jnp.all(jnp.isfinite(L)) | ~(rcond >= options.singular_rcond)
             L_safe = jnp.where(singular, jnp.eye(p), L)
-            lam = dinv * jax.scipy.linalg.cho_solve((L_safe, True), dinv * (e - b))
+            lam = dinv * _cholesky_solve(L_safe, dinv * (e - b))
             u_new = -jnp.einsum("kip,p->ki", RiBt, lam)
             u_new = u + options.relaxation * (u_new - u)
             return u_new, lam, singular

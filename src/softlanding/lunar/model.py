@@ -84,17 +84,26 @@ def make_params(isp_s: float = 315.0, gravity: str = "central") -> LanderParams:
     )
 
 
+def _sum_sq(a: jax.Array) -> jax.Array:
+    """``sum(a**2)`` over the last axis, written out for 3-vectors (XLA CPU fuses the
+    explicit sum into its neighbours; a reduction is a kernel of its own)."""
+    if a.shape[-1:] == (3,):
+        return a[..., 0] * a[..., 0] + a[..., 1] * a[..., 1] + a[..., 2] * a[..., 2]
+    return jnp.sum(a * a, axis=-1)
+
+
 def gravity(r: jax.Array, p: LanderParams) -> jax.Array:
     """Gravitational acceleration [m/s^2] at landing-site-frame position ``r`` [m]."""
     rc = r + jnp.array([0.0, 0.0, 1.0]) * p.r_moon_m
-    central = -p.mu_m3_s2 * rc / jnp.sum(rc**2) ** 1.5
+    inv_r = jax.lax.rsqrt(_sum_sq(rc))  # 1/|r - c|; rsqrt is cheaper than a power
+    central = (-p.mu_m3_s2 * inv_r * inv_r * inv_r) * rc
     uniform = jnp.array([0.0, 0.0, -1.0]) * (p.mu_m3_s2 / p.r_moon_m**2)
     return p.uniform * uniform + (1.0 - p.uniform) * central
 
 
 def safe_norm(a: jax.Array) -> jax.Array:
-    """Euclidean norm with a zero (not NaN) derivative at ``a = 0``."""
-    n2 = jnp.sum(a**2)
+    """Euclidean norm of a vector with a zero (not NaN) derivative at ``a = 0``."""
+    n2 = _sum_sq(a)
     pos = n2 > 0.0
     return jnp.where(pos, jnp.sqrt(jnp.where(pos, n2, 1.0)), 0.0)
 
