@@ -17,23 +17,25 @@ import statistics
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
-import jax
-import jax.numpy as jnp
 import numpy as np
+
+import softlanding  # noqa: F401  before jax: it sets up XLA (docs/performance.md)
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
 from _report import machine_line, update_section  # noqa: E402
 
-import softlanding  # noqa: E402, F401  (enables float64)
 from softlanding.lunar.closed_loop import (  # noqa: E402
     ClosedLoopSettings,
     batch_closed_loop,
     nominal_dispersion,
     stack_dispersions,
 )
-from softlanding.lunar.guidance import compiled_guidance, control_weight  # noqa: E402
+from softlanding.lunar.guidance import control_weight, guidance_call  # noqa: E402
 from softlanding.lunar.model import make_params  # noqa: E402
 
 X0 = np.array([0.0, 0.0, 200.0, 5.0, -5.0, 5.0, 523.5])
@@ -41,34 +43,57 @@ SITE = np.array([100.0, 20.0, 0.0])
 TARGET = np.array([100.0, 20.0, 2.0, 0.0, 0.0, 0.0])
 TF = 54.0
 REPEATS = 50
+ROUNDS = 5  # the two solvers are timed in alternating blocks, so both see the same load
+WARMUP = 5  # untimed calls at the start of each block
 
 
-def bench_gmpsp(N: int) -> dict:
-    """Compile once, then median of REPEATS solves of the jitted solve (device arrays)."""
-    fn = compiled_guidance(20, N)
-    args = (
-        jnp.float64(0.0),
-        jnp.float64(TF),
-        jnp.asarray(X0),
-        jnp.tile(jnp.array([0.0, 0.0, 0.0]), (N, 1)),
-        jnp.asarray(SITE),
-        jnp.float64(2.0),
-        make_params(315.0, "central"),
-        jnp.full(6, 1e-6),
-        jnp.asarray(False),
-        jnp.float64(1000.0),
-        jnp.float64(2.0),
-    )
+def setup_gmpsp(N: int) -> tuple:
+    """The packed solve the CLI times (NumPy in, a Result of NumPy arrays out: the same
+    boundary as IPOPT's call) and its first call's result and wall time."""
+    fn, args = guidance_call(
+        X0, SITE, 2.0, TF, N, make_params(315.0, "central"), vertical_touchdown=False,
+        u_guess=np.zeros((N, 3)), max_iterations=20,
+    )  # fmt: skip
     t0 = time.perf_counter()
-    res = jax.block_until_ready(fn(*args))
-    first = time.perf_counter() - t0
-    times = []
-    for _ in range(REPEATS):
-        t0 = time.perf_counter()
-        res = jax.block_until_ready(fn(*args))
-        times.append(time.perf_counter() - t0)
-    solve = statistics.median(times)
-    return {
+    res = fn(*args)
+    return fn, args, res, time.perf_counter() - t0
+
+
+def setup_ipopt(N: int) -> Any:
+    """The CasADi/IPOPT peer on the same discrete problem, or None without CasADi."""
+    try:
+        import casadi  # noqa: F401
+
+        from softlanding.baselines.casadi_lunar import IpoptLander
+    except ImportError:
+        return None
+    R = np.asarray(control_weight(jnp.linspace(0.0, TF, N + 1), TF, False))
+    return IpoptLander(N, TF, R, 315.0, "central")
+
+
+def bench_pair(N: int) -> tuple[dict, dict | None]:
+    """Compile/build once, then ROUNDS alternating blocks of G-MPSP solves (REPEATS in all)
+    and cold-start IPOPT solves (same guess each time); medians over all blocks."""
+    fn, args, res, first = setup_gmpsp(N)
+    lander = setup_ipopt(N)
+    ip_res = lander.solve(X0, TARGET) if lander is not None else None
+    g_times: list[float] = []
+    ip_times: list[float] = []
+    ip_per_round = max(1, (REPEATS // (5 if N > 200 else 2)) // ROUNDS)
+    for _ in range(ROUNDS):
+        for _ in range(WARMUP):  # untimed: the other solver's threads may still be spinning
+            fn(*args)
+        for _ in range(REPEATS // ROUNDS):
+            t0 = time.perf_counter()
+            res = fn(*args)
+            g_times.append(time.perf_counter() - t0)
+        if lander is not None:
+            for _ in range(WARMUP):
+                lander.solve(X0, TARGET)
+            for _ in range(ip_per_round):
+                ip_times.append(lander.solve(X0, TARGET).solve_time_s)
+    solve = statistics.median(g_times)
+    g = {
         "status": res.status_name,
         "iterations": int(res.iterations),
         "fuel": float(X0[6] - np.asarray(res.x)[-1, 6]),
@@ -77,34 +102,18 @@ def bench_gmpsp(N: int) -> dict:
         "compile": max(first - solve, 0.0),
         "u": np.asarray(res.u),
     }
-
-
-def bench_ipopt(N: int) -> dict | None:
-    """Build once, then median of repeated cold-start solves (same guess each time)."""
-    try:
-        from softlanding.baselines.casadi_lunar import IpoptLander
-    except ImportError:
-        return None
-    try:
-        import casadi  # noqa: F401
-    except ImportError:
-        return None
-    R = np.asarray(control_weight(jnp.linspace(0.0, TF, N + 1), TF, False))
-    lander = IpoptLander(N, TF, R, 315.0, "central")
-    res = lander.solve(X0, TARGET)
-    times = []
-    for _ in range(max(5, REPEATS // (5 if N > 200 else 2))):
-        r = lander.solve(X0, TARGET)
-        times.append(r.solve_time_s)
-    return {
-        "status": res.status,
-        "iterations": res.iterations,
-        "fuel": res.fuel_kg,
-        "cost": res.cost,
-        "solve": statistics.median(times),
-        "compile": res.build_time_s,
-        "u": res.u,
+    if ip_res is None:
+        return g, None
+    ip = {
+        "status": ip_res.status,
+        "iterations": ip_res.iterations,
+        "fuel": ip_res.fuel_kg,
+        "cost": ip_res.cost,
+        "solve": statistics.median(ip_times),
+        "compile": ip_res.build_time_s,
+        "u": ip_res.u,
     }
+    return g, ip
 
 
 def bench_closed_loop(B: int = 100) -> dict:
@@ -152,8 +161,7 @@ def bench_closed_loop(B: int = 100) -> dict:
 def main() -> None:
     rows = []
     for N in (100, 400):
-        g = bench_gmpsp(N)
-        ip = bench_ipopt(N)
+        g, ip = bench_pair(N)
         rows.append((N, g, ip))
         msg = f"N={N}: G-MPSP {g['solve'] * 1e3:.3f} ms ({g['iterations']} it, {g['status']})"
         if ip:
@@ -171,8 +179,11 @@ def main() -> None:
         "v0 = (5, -5, 5) m/s, m0 = 523.5 kg, Isp = 315 s, cut-off 2 m above (100, 20, 0) m, "
         "t_f = 54 s), central gravity, constant R = I, RK4 with one step per interval, "
         "zero-order-hold thrust acceleration, zero-thrust initial guess. G-MPSP: jit-compiled "
-        "solve (tolerances 1e-6 m, 1e-6 m/s), median of "
-        f"{REPEATS} solves after compilation. IPOPT (CasADi {_casadi_version()}, exact "
+        "solve (tolerances 1e-6 m, 1e-6 m/s) through the packed call the CLI times (NumPy "
+        "in, NumPy out, `softlanding.core.xla_cpu`), median of "
+        f"{REPEATS} solves after compilation, in {ROUNDS} blocks alternating with IPOPT's "
+        f"(each block after {WARMUP} untimed calls). "
+        f"IPOPT (CasADi {_casadi_version()}, exact "
         "Hessian, tol 1e-10, MUMPS): multiple shooting, median wall time of repeated "
         "cold-start solves after building the NLP.",
         "",

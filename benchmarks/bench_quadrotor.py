@@ -13,14 +13,16 @@ import time
 from functools import partial
 from pathlib import Path
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 
+import softlanding  # noqa: F401  before jax: it sets up XLA (docs/performance.md)
+
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
 from _report import machine_line, update_section  # noqa: E402
 
-import softlanding  # noqa: E402, F401
 from softlanding.quadrotor.closed_loop import outcomes, simulate  # noqa: E402
 from softlanding.quadrotor.scenarios import build_case  # noqa: E402
 

@@ -13,30 +13,67 @@ from __future__ import annotations
 import os as _os
 import sys as _sys
 
-# Host CPU devices for the Monte Carlo runner (docs/montecarlo.md, "Devices"): XLA CPU runs
-# one jitted computation on essentially one core, so the campaign runner shards each chunk's
-# batch over several CPU devices. XLA creates them only if the flag below is set before JAX
-# initialises its backend, i.e. before `import jax` here. Guarded: nothing is changed when
-# JAX is already imported or XLA_FLAGS already sets a device count; K = the CPUs this process
-# may use, or SOFTLANDING_CPU_DEVICES (1 opts out). Computations without explicit sharding
-# still run on device 0 with the same results; only the runner uses the other devices.
-if "jax" not in _sys.modules and "xla_force_host_platform_device_count" not in _os.environ.get(
-    "XLA_FLAGS", ""
-):
-    _want = _os.environ.get("SOFTLANDING_CPU_DEVICES", "").strip()
-    try:
-        _k = int(_want) if _want else len(_os.sched_getaffinity(0))
-    except (ValueError, AttributeError):
-        _k = _os.cpu_count() or 1
-    if _k > 1:
-        _os.environ["XLA_FLAGS"] = (
-            _os.environ.get("XLA_FLAGS", "") + f" --xla_force_host_platform_device_count={_k}"
-        ).strip()
+# XLA CPU set-up (docs/performance.md). XLA reads these flags only when JAX initialises its
+# backend, so they are added here, before `import jax`, and only when JAX is not imported yet
+# and the user has not set the same flag. SOFTLANDING_XLA_TUNING=0 leaves XLA_FLAGS alone.
+#
+# 1. Host CPU devices for the Monte Carlo runner (docs/montecarlo.md, "Devices"): XLA CPU runs
+#    one jitted computation on essentially one core, so the campaign runner shards each
+#    chunk's batch over several CPU devices. K = the CPUs this process may use, or
+#    SOFTLANDING_CPU_DEVICES (1 opts out). Computations without explicit sharding still run on
+#    device 0 with the same results; only the runner uses the other devices.
+# 2. Small-loop compilation: XLA CPU runs each kernel of a loop body as a separate "thunk",
+#    about 0.1 us of dispatch each, and the bodies here (an RK4 step, a 1 kHz control step)
+#    are tens to hundreds of tiny kernels run thousands of times. Above its default 1 KiB,
+#    `xla_cpu_small_while_loop_byte_threshold` compiles a whole `while` loop (`lax.scan`,
+#    `lax.while_loop`) into one function. Measured: quadrotor closed loop 4-5x faster, a
+#    G-MPSP rollout 5x (benchmarks/, docs/benchmarks.md).
+# 3. No YNNPACK fusions (`xla_cpu_experimental_ynn_fusion_type` empty): XLA offloads some
+#    reductions to YNNPACK as custom fusions, which keeps the loop around them from being
+#    compiled as one function (2.) and costs a library call per tiny reduction.
+_SMALL_LOOP_BYTES = 10**12
+
+
+def _add_xla_flag(flag: str, value: str) -> None:
+    flags = _os.environ.get("XLA_FLAGS", "")
+    if flag not in flags:
+        _os.environ["XLA_FLAGS"] = (flags + f" --{flag}={value}").strip()
+
+
+if "jax" not in _sys.modules and _os.environ.get("SOFTLANDING_XLA_TUNING", "1").strip() != "0":
+    if "xla_force_host_platform_device_count" not in _os.environ.get("XLA_FLAGS", ""):
+        _want = _os.environ.get("SOFTLANDING_CPU_DEVICES", "").strip()
+        try:
+            _k = int(_want) if _want else len(_os.sched_getaffinity(0))
+        except (ValueError, AttributeError):
+            _k = _os.cpu_count() or 1
+        if _k > 1:
+            _add_xla_flag("xla_force_host_platform_device_count", str(_k))
+    _add_xla_flag(
+        "xla_backend_extra_options", f"xla_cpu_small_while_loop_byte_threshold={_SMALL_LOOP_BYTES}"
+    )
+    _add_xla_flag("xla_cpu_experimental_ynn_fusion_type", "")
 
 import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 
+#: The XLA options (other than the device count) in effect for this process's compilations,
+#: as they appear in ``XLA_FLAGS``: part of the Monte Carlo campaign hash, because they may
+#: change the last bits of a result.
+XLA_SETTINGS = " ".join(
+    sorted(
+        f
+        for f in _os.environ.get("XLA_FLAGS", "").split()
+        if "xla_force_host_platform_device_count" not in f
+    )
+)
+#: True when the small-loop and YNNPACK settings above are in effect (docs/performance.md);
+#: False e.g. when JAX was imported before softlanding.
+XLA_TUNED = "xla_cpu_small_while_loop_byte_threshold" in XLA_SETTINGS and (
+    "xla_cpu_experimental_ynn_fusion_type" in XLA_SETTINGS
+)
+
 __version__ = "0.1.0"
 
-__all__ = ["__version__"]
+__all__ = ["XLA_SETTINGS", "XLA_TUNED", "__version__"]

@@ -29,6 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from softlanding.core.integrators import integrate
+from softlanding.core.xla_cpu import PackedFunction
 from softlanding.gmpsp import Options, Problem, Result, make_solve
 from softlanding.lunar.model import (
     LanderParams,
@@ -160,24 +161,27 @@ def guidance_call(
     u_guess: Any = None,
     t0: float = 0.0,
 ) -> tuple[Any, tuple]:
-    """The compiled solve and its device-array arguments for :func:`solve_guidance`
-    (``fn(*args)`` solves; used to time repeated solves without conversion overhead)."""
+    """The compiled solve and its arguments for :func:`solve_guidance` (``fn(*args)``
+    solves and returns a :class:`Result` with NumPy leaves; used to time repeated solves).
+
+    ``fn`` is :func:`packed_guidance`: one packed float64 buffer in and out, the whole solve
+    compiled as one function (:mod:`softlanding.core.xla_cpu`)."""
     N = int(steps)
     if u_guess is None:
         u_guess = np.tile([0.0, 0.0, 1e-6], (N, 1))
-    fn = compiled_guidance(int(max_iterations), N)
+    fn = packed_guidance(int(max_iterations), N)
     args = (
-        jnp.float64(t0),
-        jnp.float64(flight_time_s),
-        jnp.asarray(x0, dtype=jnp.float64),
-        jnp.asarray(u_guess, dtype=jnp.float64),
-        jnp.asarray(site_m, dtype=jnp.float64),
-        jnp.float64(cutoff_altitude_m),
-        params,
-        jnp.asarray([position_tol_m] * 3 + [velocity_tol_mps] * 3, dtype=jnp.float64),
-        jnp.asarray(bool(vertical_touchdown)),
-        jnp.float64(vertical_weight),
-        jnp.float64(vertical_time_s),
+        np.float64(t0),
+        np.float64(flight_time_s),
+        np.asarray(x0, dtype=np.float64),
+        np.asarray(u_guess, dtype=np.float64),
+        np.asarray(site_m, dtype=np.float64),
+        np.float64(cutoff_altitude_m),
+        LanderParams(*(np.float64(v) for v in params)),
+        np.asarray([position_tol_m] * 3 + [velocity_tol_mps] * 3, dtype=np.float64),
+        np.bool_(bool(vertical_touchdown)),
+        np.float64(vertical_weight),
+        np.float64(vertical_time_s),
     )
     return fn, args
 
@@ -208,6 +212,24 @@ def compiled_guidance(max_iterations: int, steps: int) -> Any:
     if key not in _CACHE:
         _CACHE[key] = jax.jit(make_guidance_core(max_iterations, steps))
     return _CACHE[key]
+
+
+_PACKED: dict[tuple[int, int], PackedFunction] = {}
+
+
+def packed_guidance(max_iterations: int, steps: int) -> PackedFunction:
+    """:func:`make_guidance_core` as a :class:`~softlanding.core.xla_cpu.PackedFunction`
+    (cached per ``(max_iterations, steps)``): same arguments, a :class:`Result` of NumPy
+    arrays, and none of the per-argument and per-kernel call overhead of a plain ``jit``
+    (about 0.1 ms of a 0.3 ms solve at N = 100)."""
+    key = (max_iterations, steps)
+    if key not in _PACKED:
+        N = int(steps)
+        f, z3 = np.float64(0.0), np.zeros(3)
+        example = (f, f, np.zeros(7), np.zeros((N, 3)), z3, f, LanderParams(f, f, f, f),
+                   np.zeros(6), np.bool_(True), f, f)  # fmt: skip
+        _PACKED[key] = PackedFunction(make_guidance_core(max_iterations, N), *example)
+    return _PACKED[key]
 
 
 def resimulate(t: Any, x0: Any, u: Any, params: LanderParams, substeps: int = 20) -> jax.Array:

@@ -30,9 +30,10 @@ Chunk state lives in the sibling directory ``DIR.chunks/`` (``DIR`` itself appea
 the campaign is complete, atomically, via :class:`~softlanding.io.run_folder.RunFolder`).
 ``DIR.chunks/campaign.json`` holds the campaign hash: sha256 of the adapter and its version,
 a digest of the source files of the campaign machinery and of the vehicle model, the nominal
-config, the resolved dispersions, the seed, the chunk size, the device count and the
-softlanding and JAX versions (not ``runs`` and not the criteria, so a campaign can be
-extended or re-judged without recomputation). Each finished chunk is written to
+config, the resolved dispersions, the seed, the chunk size, the device count, the XLA
+options in effect (``softlanding.XLA_SETTINGS``) and the softlanding and JAX versions
+(not ``runs`` and not the criteria, so a campaign can be extended or re-judged without
+recomputation). Each finished chunk is written to
 ``chunk_NNNNN.parquet.tmp`` and renamed with ``os.replace``; its Parquet metadata repeats
 the hash and its run range. On start, only chunk files that read completely and whose hash
 and run range match are reused; ``*.tmp`` leftovers and unreadable or mismatched chunks are
@@ -157,6 +158,7 @@ class Campaign:
             "format": FORMAT_VERSION,
             "softlanding": softlanding.__version__,
             "jax": jax.__version__,
+            "xla": softlanding.XLA_SETTINGS,
             "adapter": self.ref,
             "adapter_version": self.adapter.version,
             "source": source_digest(
