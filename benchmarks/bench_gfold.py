@@ -47,13 +47,12 @@ def main() -> None:
         )
 
     t0 = time.perf_counter()
-    res = gmpsp()
-    res.u.block_until_ready()
+    res = gmpsp()  # a Result of NumPy arrays: the solve has finished when it returns
     compile_s = time.perf_counter() - t0
     times = []
     for _ in range(20):
         t0 = time.perf_counter()
-        gmpsp().u.block_until_ready()
+        gmpsp()
         times.append(time.perf_counter() - t0)
     assert res.converged, res.status_name
     xs = np.asarray(resimulate(res.t, x0, res.u, params))

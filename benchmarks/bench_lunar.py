@@ -42,8 +42,8 @@ X0 = np.array([0.0, 0.0, 200.0, 5.0, -5.0, 5.0, 523.5])
 SITE = np.array([100.0, 20.0, 0.0])
 TARGET = np.array([100.0, 20.0, 2.0, 0.0, 0.0, 0.0])
 TF = 54.0
-REPEATS = 50
-ROUNDS = 5  # the two solvers are timed in alternating blocks, so both see the same load
+REPEATS = 100
+ROUNDS = 10  # the two solvers are timed in alternating blocks, so both see the same load
 WARMUP = 5  # untimed calls at the start of each block
 
 
@@ -79,6 +79,8 @@ def bench_pair(N: int) -> tuple[dict, dict | None]:
     ip_res = lander.solve(X0, TARGET) if lander is not None else None
     g_times: list[float] = []
     ip_times: list[float] = []
+    g_blocks: list[float] = []  # median of each block
+    ip_blocks: list[float] = []
     ip_per_round = max(1, (REPEATS // (5 if N > 200 else 2)) // ROUNDS)
     for _ in range(ROUNDS):
         for _ in range(WARMUP):  # untimed: the other solver's threads may still be spinning
@@ -87,11 +89,13 @@ def bench_pair(N: int) -> tuple[dict, dict | None]:
             t0 = time.perf_counter()
             res = fn(*args)
             g_times.append(time.perf_counter() - t0)
+        g_blocks.append(statistics.median(g_times[-(REPEATS // ROUNDS) :]))
         if lander is not None:
             for _ in range(WARMUP):
                 lander.solve(X0, TARGET)
             for _ in range(ip_per_round):
                 ip_times.append(lander.solve(X0, TARGET).solve_time_s)
+            ip_blocks.append(statistics.median(ip_times[-ip_per_round:]))
     solve = statistics.median(g_times)
     g = {
         "status": res.status_name,
@@ -99,6 +103,7 @@ def bench_pair(N: int) -> tuple[dict, dict | None]:
         "fuel": float(X0[6] - np.asarray(res.x)[-1, 6]),
         "cost": float(res.cost),
         "solve": solve,
+        "best_block": min(g_blocks),
         "compile": max(first - solve, 0.0),
         "u": np.asarray(res.u),
     }
@@ -110,6 +115,7 @@ def bench_pair(N: int) -> tuple[dict, dict | None]:
         "fuel": ip_res.fuel_kg,
         "cost": ip_res.cost,
         "solve": statistics.median(ip_times),
+        "best_block": min(ip_blocks),
         "compile": ip_res.build_time_s,
         "u": ip_res.u,
     }
@@ -188,26 +194,31 @@ def main() -> None:
         "cold-start solves after building the NLP.",
         "",
         "| N | solver | status | iterations | solve [ms] | compile/build [s] | fuel [kg] "
-        "| fuel diff vs IPOPT | max abs(u diff) [m/s²] | speed-up |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| fuel diff vs IPOPT | max abs(u diff) [m/s²] | speed-up | best block [ms] "
+        "| speed-up (best blocks) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for N, g, ip in rows:
         if ip:
             dfuel = abs(g["fuel"] - ip["fuel"]) / ip["fuel"]
             du = float(np.max(np.abs(g["u"] - ip["u"])))
             sp = ip["solve"] / g["solve"]
+            spb = ip["best_block"] / g["best_block"]
             lines.append(
                 f"| {N} | G-MPSP | {g['status']} | {g['iterations']} | {g['solve'] * 1e3:.3f} | "
-                f"{g['compile']:.2f} | {g['fuel']:.6f} | {dfuel:.1e} | {du:.1e} | {sp:.1f}x |"
+                f"{g['compile']:.2f} | {g['fuel']:.6f} | {dfuel:.1e} | {du:.1e} | {sp:.1f}x | "
+                f"{g['best_block'] * 1e3:.3f} | {spb:.1f}x |"
             )
             lines.append(
                 f"| {N} | IPOPT | {ip['status']} | {ip['iterations']} | "
-                f"{ip['solve'] * 1e3:.3f} | {ip['compile']:.2f} | {ip['fuel']:.6f} | - | - | 1x |"
+                f"{ip['solve'] * 1e3:.3f} | {ip['compile']:.2f} | {ip['fuel']:.6f} | - | - | 1x | "
+                f"{ip['best_block'] * 1e3:.3f} | 1x |"
             )
         else:
             lines.append(
                 f"| {N} | G-MPSP | {g['status']} | {g['iterations']} | {g['solve'] * 1e3:.3f} | "
-                f"{g['compile']:.2f} | {g['fuel']:.6f} | (CasADi not installed) | - | - |"
+                f"{g['compile']:.2f} | {g['fuel']:.6f} | (CasADi not installed) | - | - | "
+                f"{g['best_block'] * 1e3:.3f} | - |"
             )
     lines += [
         "",
@@ -218,7 +229,10 @@ def main() -> None:
         "converged.",
         "",
         "Targets (issue): G-MPSP at least 20x faster than IPOPT at N = 100, fuel equal within "
-        "0.01 %. The machine is shared (2 cores); both solvers were timed in the same run.",
+        "0.01 %. The machine is shared (2 cores); both solvers were timed in the same run, "
+        "in alternating blocks. *solve* and *speed-up* use the median over all timed calls; "
+        "*best block* is the lowest block median of each solver (the least disturbed "
+        "stretch), shown because the load from other jobs moves the medians by up to 2x.",
     ]
     path = update_section("lunar", "\n".join(lines))
     print(f"wrote {path}")

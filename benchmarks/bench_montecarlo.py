@@ -156,18 +156,24 @@ def main() -> None:
             f"{r['speedup']:.1f}x | 10x {'(met)' if r['speedup'] >= 10 else '(missed)'} | "
             f"{r['success_text']} |"
         )
+    per_lane = ", ".join(
+        f"{label} {r['batched_s'] * r['devices'] / r['runs'] * 1e3:.1f} ms per run and device "
+        f"batched vs {r['loop_per_run_s'] * 1e3:.1f} ms one by one"
+        for label, _, r in rows
+    )
     lines += [
         "",
-        "Reading: batching by `vmap` only removes per-call dispatch overhead; on XLA CPU the "
-        "per-run work of both closed loops is arithmetic-bound (51 warm-started G-MPSP solves "
-        "per lunar landing; 20 000 steps of plant, EKF, three RBF networks and both loops per "
-        "quadrotor landing), so the per-lane cost stays that of a jitted single run (lunar "
-        "about 15 ms per run for chunk sizes 16 to 256) and the batched path is only 1-2x "
-        "faster than a loop over a compiled single-run function on one core. Sharding a chunk "
-        "over the host CPU devices adds at most a factor of the core count (devices column); "
-        "the 10x target would need an accelerator or more cores (Dask workers). On a shared "
-        "machine the ratio is noisy: the loop sample and the batched campaign do not see the "
-        "same load.",
+        "Reading: `import softlanding` makes XLA CPU compile every `lax.scan`/`while` loop into "
+        "one function (docs/performance.md), so a jitted single run no longer pays a dispatch "
+        "per kernel and per step, and batching has almost no fixed cost left to remove. "
+        f"Per lane: {per_lane}. The batched path gains the concurrency of the host devices "
+        "(devices column, at most the core count) and little beyond it: the per-run work "
+        "(51 warm-started G-MPSP solves per lunar landing; 20 000 steps of plant, EKF, three "
+        "RBF networks and both loops per quadrotor landing) is arithmetic on vectors of 3 to "
+        "16 elements that `vmap` stacks along the leading axis, which XLA CPU vectorises "
+        "poorly. The 10x target is out of reach on 2 cores; it needs more cores (Dask "
+        "workers) or an accelerator. The machine is shared, so the loop sample and the "
+        "batched campaign may not see the same load.",
     ]
     body = "\n".join(lines)
     print(body)
