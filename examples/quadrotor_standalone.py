@@ -10,11 +10,13 @@ from __future__ import annotations
 
 import math
 
+# isort: off
+import softlanding  # noqa: F401  first: float64 and the XLA set-up (docs/performance.md)
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-import softlanding  # noqa: F401  (float64)
+# isort: on
 from softlanding.quadrotor import vehicle as veh
 from softlanding.quadrotor.controller import (
     ControllerSettings,

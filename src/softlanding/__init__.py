@@ -34,6 +34,20 @@ import sys as _sys
 _SMALL_LOOP_BYTES = 10**12
 
 
+_YNN_FLAG_JAXLIB = ((0, 10),)
+
+
+def _jaxlib_version() -> tuple[int, ...]:
+    """Installed jaxlib version as integers (read from the package metadata, no import)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        parts = version("jaxlib").split(".")[:3]
+        return tuple(int("".join(ch for ch in p if ch.isdigit()) or 0) for p in parts)
+    except (PackageNotFoundError, ValueError):
+        return ()
+
+
 def _add_xla_flag(flag: str, value: str) -> None:
     flags = _os.environ.get("XLA_FLAGS", "")
     if flag not in flags:
@@ -49,10 +63,14 @@ if "jax" not in _sys.modules and _os.environ.get("SOFTLANDING_XLA_TUNING", "1").
             _k = _os.cpu_count() or 1
         if _k > 1:
             _add_xla_flag("xla_force_host_platform_device_count", str(_k))
+    # an unknown key inside xla_backend_extra_options is ignored by any XLA version
     _add_xla_flag(
         "xla_backend_extra_options", f"xla_cpu_small_while_loop_byte_threshold={_SMALL_LOOP_BYTES}"
     )
-    _add_xla_flag("xla_cpu_experimental_ynn_fusion_type", "")
+    # an unknown *flag* aborts XLA at start-up, so this one is set only for the jaxlib
+    # releases it was tested with (older ones have no YNNPACK fusions to turn off)
+    if _jaxlib_version()[:2] in _YNN_FLAG_JAXLIB:
+        _add_xla_flag("xla_cpu_experimental_ynn_fusion_type", "")
 
 import jax  # noqa: E402
 
@@ -68,11 +86,9 @@ XLA_SETTINGS = " ".join(
         if "xla_force_host_platform_device_count" not in f
     )
 )
-#: True when the small-loop and YNNPACK settings above are in effect (docs/performance.md);
-#: False e.g. when JAX was imported before softlanding.
-XLA_TUNED = "xla_cpu_small_while_loop_byte_threshold" in XLA_SETTINGS and (
-    "xla_cpu_experimental_ynn_fusion_type" in XLA_SETTINGS
-)
+#: True when the small-loop setting above is in effect (docs/performance.md); False e.g. when
+#: JAX was imported before softlanding.
+XLA_TUNED = "xla_cpu_small_while_loop_byte_threshold" in XLA_SETTINGS
 
 __version__ = "0.1.0"
 

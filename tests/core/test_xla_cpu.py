@@ -22,7 +22,8 @@ def test_import_sets_the_small_loop_and_ynn_flags():
     assert softlanding.XLA_TUNED
     flags = os.environ["XLA_FLAGS"]
     assert "xla_cpu_small_while_loop_byte_threshold=" in flags
-    assert "--xla_cpu_experimental_ynn_fusion_type=" in flags
+    tested_jaxlib = softlanding._jaxlib_version()[:2] in softlanding._YNN_FLAG_JAXLIB
+    assert ("--xla_cpu_experimental_ynn_fusion_type=" in flags) == tested_jaxlib
     assert "xla_force_host_platform_device_count" not in softlanding.XLA_SETTINGS
 
 
