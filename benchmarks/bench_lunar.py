@@ -234,6 +234,17 @@ def main() -> None:
         "*best block* is the lowest block median of each solver (the least disturbed "
         "stretch), shown because the load from other jobs moves the medians by up to 2x.",
     ]
+    for N, g, ip in rows:
+        if N == 100 and ip:
+            sp, spb = ip["solve"] / g["solve"], ip["best_block"] / g["best_block"]
+            fuel_ok = abs(g["fuel"] - ip["fuel"]) / ip["fuel"] <= 1e-4
+            lines += [
+                "",
+                f"Verdict at N = 100: speed-up {sp:.1f}x on medians and {spb:.1f}x on best "
+                f"blocks, so the 20x target is **{'met' if sp >= 20 else 'missed'}** on "
+                f"medians ({'met' if spb >= 20 else 'missed'} on best blocks); fuel equal "
+                f"within 0.01 %: **{'met' if fuel_ok else 'missed'}**.",
+            ]
     path = update_section("lunar", "\n".join(lines))
     print(f"wrote {path}")
 

@@ -26,8 +26,8 @@ import sys as _sys
 #    about 0.1 us of dispatch each, and the bodies here (an RK4 step, a 1 kHz control step)
 #    are tens to hundreds of tiny kernels run thousands of times. Above its default 1 KiB,
 #    `xla_cpu_small_while_loop_byte_threshold` compiles a whole `while` loop (`lax.scan`,
-#    `lax.while_loop`) into one function. Measured: quadrotor closed loop 4-5x faster, a
-#    G-MPSP rollout 5x (benchmarks/, docs/benchmarks.md).
+#    `lax.while_loop`) into one function. Measured: quadrotor landing 8.6 -> 3.7 us per step,
+#    a 100-step lunar rollout 70 -> 14 us (docs/performance.md).
 # 3. No YNNPACK fusions (`xla_cpu_experimental_ynn_fusion_type` empty): XLA offloads some
 #    reductions to YNNPACK as custom fusions, which keeps the loop around them from being
 #    compiled as one function (2.) and costs a library call per tiny reduction.
@@ -54,6 +54,20 @@ def _add_xla_flag(flag: str, value: str) -> None:
         _os.environ["XLA_FLAGS"] = (flags + f" --{flag}={value}").strip()
 
 
+def _add_backend_option(key: str, value: str) -> None:
+    """Add ``key=value`` to ``--xla_backend_extra_options`` (merged into the user's own
+    value if there is one; a key the user already set is left alone)."""
+    tokens = _os.environ.get("XLA_FLAGS", "").split()
+    for i, tok in enumerate(tokens):
+        if tok.startswith("--xla_backend_extra_options="):
+            if key not in tok:
+                tokens[i] = f"{tok},{key}={value}"
+            break
+    else:
+        tokens.append(f"--xla_backend_extra_options={key}={value}")
+    _os.environ["XLA_FLAGS"] = " ".join(tokens)
+
+
 if "jax" not in _sys.modules and _os.environ.get("SOFTLANDING_XLA_TUNING", "1").strip() != "0":
     if "xla_force_host_platform_device_count" not in _os.environ.get("XLA_FLAGS", ""):
         _want = _os.environ.get("SOFTLANDING_CPU_DEVICES", "").strip()
@@ -64,9 +78,7 @@ if "jax" not in _sys.modules and _os.environ.get("SOFTLANDING_XLA_TUNING", "1").
         if _k > 1:
             _add_xla_flag("xla_force_host_platform_device_count", str(_k))
     # an unknown key inside xla_backend_extra_options is ignored by any XLA version
-    _add_xla_flag(
-        "xla_backend_extra_options", f"xla_cpu_small_while_loop_byte_threshold={_SMALL_LOOP_BYTES}"
-    )
+    _add_backend_option("xla_cpu_small_while_loop_byte_threshold", str(_SMALL_LOOP_BYTES))
     # an unknown *flag* aborts XLA at start-up, so this one is set only for the jaxlib
     # releases it was tested with (older ones have no YNNPACK fusions to turn off)
     if _jaxlib_version()[:2] in _YNN_FLAG_JAXLIB:
@@ -76,14 +88,15 @@ import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 
-#: The XLA options (other than the device count) in effect for this process's compilations,
-#: as they appear in ``XLA_FLAGS``: part of the Monte Carlo campaign hash, because they may
-#: change the last bits of a result.
+#: The XLA CPU compilation options in effect for this process (the ``xla_cpu_*`` flags and
+#: ``xla_backend_extra_options`` of ``XLA_FLAGS``; not the device count, not dump or debug
+#: flags): part of the Monte Carlo campaign hash, because they may change the last bits of a
+#: result.
 XLA_SETTINGS = " ".join(
     sorted(
         f
         for f in _os.environ.get("XLA_FLAGS", "").split()
-        if "xla_force_host_platform_device_count" not in f
+        if f.startswith(("--xla_cpu_", "--xla_backend_extra_options"))
     )
 )
 #: True when the small-loop setting above is in effect (docs/performance.md); False e.g. when

@@ -46,6 +46,13 @@ def _probe(env: dict[str, str]) -> str:
 
 def test_opt_out_and_user_flags_win():
     assert _probe({"SOFTLANDING_XLA_TUNING": "0"}) == "False"
+    # the user's own backend options are kept and the small-loop key is merged in
+    out = _probe({"XLA_FLAGS": "--xla_backend_extra_options=xla_cpu_disable_loop_unrolling=1"})
+    assert "--xla_backend_extra_options=xla_cpu_disable_loop_unrolling=1," in out
+    assert out.count("xla_backend_extra_options") == 1 and out.startswith("True")
+    mine = "--xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold=7"
+    out = _probe({"XLA_FLAGS": mine})
+    assert "threshold=7" in out and "threshold=1000" not in out
     out = _probe({"XLA_FLAGS": "--xla_cpu_experimental_ynn_fusion_type=reduce"})
     assert out.startswith("True")
     assert "ynn_fusion_type=reduce" in out and "ynn_fusion_type= " not in out + " "
@@ -83,6 +90,18 @@ def test_packed_function_matches_jit_with_mixed_dtypes():
         pf(a[:3], b, np.bool_(True), np.int32(0))
     with pytest.raises(ValueError, match="signature"):
         pf(a, b, np.bool_(True))
+    # values that do not fit the compiled dtype are refused, not truncated
+    with pytest.raises(ValueError, match="int32"):
+        pf(a, b, np.bool_(True), 2.7)
+    with pytest.raises(ValueError, match="bool"):
+        pf(a, b, 0.5, np.int32(0))
+    with pytest.raises(ValueError, match="dtype"):
+        pf(a + 0j, b, np.bool_(True), np.int32(0))
+
+
+def test_packed_function_refuses_complex_signatures():
+    with pytest.raises(TypeError, match="complex"):
+        PackedFunction(lambda x: x * 1j, np.zeros(3))
 
 
 def test_small_cholesky_solve_matches_numpy():

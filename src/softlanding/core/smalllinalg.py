@@ -1,6 +1,6 @@
 """Small dense linear algebra written out in plain array operations.
 
-For n <= ~8, an unrolled Cholesky factorisation fuses into a handful of XLA kernels, whereas
+For n up to about 12, an unrolled Cholesky factorisation fuses into a few XLA kernels, whereas
 ``jnp.linalg.solve`` dispatches LAPACK calls whose fixed cost dominates a 1 kHz control step
 (and, being a custom call, keeps XLA CPU from compiling a small loop around it into one
 function). Only for symmetric positive-definite systems (innovation covariances, Woodbury

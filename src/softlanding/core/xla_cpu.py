@@ -10,7 +10,9 @@ instead of running them in line, which costs tens of microseconds on a small mac
 
 * every argument leaf is packed on the host into one float64 vector, and every result leaf
   into one float64 vector that is unpacked on the host (NumPy) after the call: one buffer in,
-  one out (integers and booleans round-trip exactly; integers must stay below 2**53);
+  one out. Real and boolean dtypes only; integers and booleans round-trip exactly below
+  2**53 in magnitude (an argument that does not fit its compiled dtype is refused; integer
+  results must stay below 2**53);
 * the body runs inside a ``lax.while_loop`` whose trip count (1) is not known at compile time
   and whose carry holds the inputs, so that XLA neither removes the loop nor hoists work out of
   it, and, with the small-loop threshold set by ``import softlanding``
@@ -73,6 +75,10 @@ class PackedFunction:
         out = jax.eval_shape(fn, *example_args)
         out_leaves, self._out_tree = jax.tree.flatten(out)
         self._out_specs = [(tuple(s.shape), np.dtype(s.dtype)) for s in out_leaves]
+        for where, specs in (("argument", self._in_specs), ("result", self._out_specs)):
+            for _, dtype in specs:
+                if dtype.kind not in "biuf":
+                    raise TypeError(f"PackedFunction: {where} dtype {dtype} is not real or bool")
         in_specs, in_tree = self._in_specs, self._in_tree
 
         def packed(z: jax.Array) -> jax.Array:
@@ -99,10 +105,16 @@ class PackedFunction:
         if tree != self._in_tree:
             raise ValueError(f"arguments do not match the compiled signature: {tree}")
         parts = []
-        for v, (shape, _) in zip(leaves, self._in_specs, strict=True):
-            a = np.asarray(v, dtype=np.float64)
+        for v, (shape, dtype) in zip(leaves, self._in_specs, strict=True):
+            raw = np.asarray(v)
+            if raw.dtype.kind not in "biuf":
+                raise ValueError(f"argument dtype {raw.dtype} is not real or bool")
+            a = raw.astype(np.float64)
             if a.shape != shape:
                 raise ValueError(f"argument shape {a.shape} does not match the compiled {shape}")
+            if dtype.kind in "biu" and not np.array_equal(a.astype(dtype), raw):
+                # a fraction for an integer leaf, 0.5 for a bool, or an integer beyond 2**53
+                raise ValueError(f"argument values do not fit the compiled dtype {dtype}")
             parts.append(a.ravel())
         return np.concatenate(parts) if parts else np.zeros(0)
 

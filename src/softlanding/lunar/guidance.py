@@ -104,6 +104,10 @@ def solve_guidance(
 ) -> Result:
     """Solve the lunar guidance problem once (open loop), jit-compiled.
 
+    Called from Python (NumPy in, a :class:`Result` of NumPy arrays out, through
+    :func:`packed_guidance`); not traceable. Inside ``jit``/``vmap`` use
+    :func:`make_guidance_core`.
+
     Parameters
     ----------
     x0 : array_like, shape (7,)
@@ -221,7 +225,8 @@ def packed_guidance(max_iterations: int, steps: int) -> PackedFunction:
     """:func:`make_guidance_core` as a :class:`~softlanding.core.xla_cpu.PackedFunction`
     (cached per ``(max_iterations, steps)``): same arguments, a :class:`Result` of NumPy
     arrays, and none of the per-argument and per-kernel call overhead of a plain ``jit``
-    (about 0.1 ms of a 0.3 ms solve at N = 100)."""
+    (docs/performance.md). Not traceable: inside ``jit``/``vmap`` use
+    :func:`make_guidance_core` or :func:`make_guidance_solve`."""
     key = (max_iterations, steps)
     if key not in _PACKED:
         N = int(steps)

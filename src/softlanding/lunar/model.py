@@ -85,11 +85,11 @@ def make_params(isp_s: float = 315.0, gravity: str = "central") -> LanderParams:
 
 
 def _sum_sq(a: jax.Array) -> jax.Array:
-    """``sum(a**2)`` over the last axis, written out for 3-vectors (XLA CPU fuses the
-    explicit sum into its neighbours; a reduction is a kernel of its own)."""
-    if a.shape[-1:] == (3,):
-        return a[..., 0] * a[..., 0] + a[..., 1] * a[..., 1] + a[..., 2] * a[..., 2]
-    return jnp.sum(a * a, axis=-1)
+    """``sum(a**2)`` over all elements, written out for a 3-vector (XLA CPU fuses the explicit
+    sum into its neighbours; a reduction is a kernel of its own)."""
+    if a.shape == (3,):
+        return a[0] * a[0] + a[1] * a[1] + a[2] * a[2]
+    return jnp.sum(a * a)
 
 
 def gravity(r: jax.Array, p: LanderParams) -> jax.Array:
