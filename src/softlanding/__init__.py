@@ -31,6 +31,12 @@ import sys as _sys
 # 3. No YNNPACK fusions (`xla_cpu_experimental_ynn_fusion_type` empty): XLA offloads some
 #    reductions to YNNPACK as custom fusions, which keeps the loop around them from being
 #    compiled as one function (2.) and costs a library call per tiny reduction.
+# 4. Synchronous CPU dispatch (`jax_cpu_enable_async_dispatch` off, set after `import jax`):
+#    with asynchronous dispatch each call of a single-device computation is handed to a
+#    worker thread and the caller waits for it; on a 2-core machine the hand-off and the
+#    waiting threads cost about as much CPU as a 0.15 ms G-MPSP solve itself (measured:
+#    median 0.37 -> 0.21 ms per packed solve, CPU time per call 0.45 -> 0.23 ms). Multi-device
+#    computations (the Monte Carlo runner's sharded chunks) are not affected.
 _SMALL_LOOP_BYTES = 10**12
 
 
@@ -68,7 +74,8 @@ def _add_backend_option(key: str, value: str) -> None:
     _os.environ["XLA_FLAGS"] = " ".join(tokens)
 
 
-if "jax" not in _sys.modules and _os.environ.get("SOFTLANDING_XLA_TUNING", "1").strip() != "0":
+_TUNE = "jax" not in _sys.modules and _os.environ.get("SOFTLANDING_XLA_TUNING", "1").strip() != "0"
+if _TUNE:
     if "xla_force_host_platform_device_count" not in _os.environ.get("XLA_FLAGS", ""):
         _want = _os.environ.get("SOFTLANDING_CPU_DEVICES", "").strip()
         try:
@@ -87,6 +94,11 @@ if "jax" not in _sys.modules and _os.environ.get("SOFTLANDING_XLA_TUNING", "1").
 import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
+if _TUNE:
+    # read when the CPU client is created, so it must precede any computation (item 4);
+    # JAX_CPU_ENABLE_ASYNC_DISPATCH=1 in the environment keeps JAX's asynchronous default
+    _async = _os.environ.get("JAX_CPU_ENABLE_ASYNC_DISPATCH", "0").strip().lower()
+    jax.config.update("jax_cpu_enable_async_dispatch", _async in ("1", "true", "yes", "on"))
 
 #: The XLA CPU compilation options in effect for this process (the ``xla_cpu_*`` flags and
 #: ``xla_backend_extra_options`` of ``XLA_FLAGS``; not the device count, not dump or debug
@@ -102,7 +114,10 @@ XLA_SETTINGS = " ".join(
 #: True when the small-loop setting above is in effect (docs/performance.md); False e.g. when
 #: JAX was imported before softlanding.
 XLA_TUNED = "xla_cpu_small_while_loop_byte_threshold" in XLA_SETTINGS
+#: True when single-device CPU computations run synchronously in the calling thread (item 4
+#: above; JAX's own default is asynchronous dispatch). Does not change any result.
+SYNC_DISPATCH = not jax.config.read("jax_cpu_enable_async_dispatch")
 
 __version__ = "0.1.0"
 
-__all__ = ["XLA_SETTINGS", "XLA_TUNED", "__version__"]
+__all__ = ["SYNC_DISPATCH", "XLA_SETTINGS", "XLA_TUNED", "__version__"]

@@ -27,6 +27,21 @@ def test_import_sets_the_small_loop_and_ynn_flags():
     assert "xla_force_host_platform_device_count" not in softlanding.XLA_SETTINGS
 
 
+def test_cpu_dispatch_is_synchronous_unless_opted_out():
+    assert softlanding.SYNC_DISPATCH
+    code = "import softlanding; print(softlanding.SYNC_DISPATCH)"
+    base = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+    for extra, want in (
+        ({}, "True"),
+        ({"SOFTLANDING_XLA_TUNING": "0"}, "False"),
+        ({"JAX_CPU_ENABLE_ASYNC_DISPATCH": "1"}, "False"),
+    ):
+        res = subprocess.run(
+            [sys.executable, "-c", code], capture_output=True, text=True, env=base | extra
+        )
+        assert res.stdout.strip() == want, (extra, res.stderr)
+
+
 def _loop(x):
     return jax.lax.scan(lambda c, _: (c * 1.01 + 1.0, None), x, None, length=50)[0]
 

@@ -92,6 +92,7 @@ import numpy as np
 
 from softlanding.core import smalllinalg
 from softlanding.core.integrators import rk4_step
+from softlanding.core.lanes import vmap_minor
 
 Dynamics = Callable[[Any, jax.Array, jax.Array, Any], jax.Array]
 Output = Callable[[jax.Array, Any], jax.Array]
@@ -232,6 +233,26 @@ def rollout(
     return jnp.concatenate([x0[None, :], xs], axis=0)
 
 
+def _jacobians_minor(
+    problem: Problem, t: jax.Array, x: jax.Array, u: jax.Array, params: Any
+) -> tuple[jax.Array, jax.Array]:
+    """``dF_k/dx_k`` (n, n, N) and ``dF_k/du_k`` (n, m, N), time on the minor axis.
+
+    Forward-mode Jacobians of one transition, vectorised over the N steps with
+    :func:`softlanding.core.lanes.vmap_minor`: with time as the contiguous axis XLA CPU
+    evaluates each operation of the step as one SIMD loop over the trajectory (about 2x
+    faster than ``jax.vmap``'s time-leading layout, see docs/performance.md).
+    """
+    dt = jnp.diff(t)
+
+    def jac(tk, dtk, xk, uk):
+        return jax.jacfwd(lambda xx, uu: problem.transition(tk, dtk, xx, uu, params), (0, 1))(
+            xk, uk
+        )
+
+    return vmap_minor(jac, out_axes=-1)(t[:-1], dt, x[:-1], u)
+
+
 def discrete_jacobians(
     problem: Problem, t: jax.Array, x: jax.Array, u: jax.Array, params: Any
 ) -> tuple[jax.Array, jax.Array]:
@@ -244,15 +265,8 @@ def discrete_jacobians(
     G : (N, n, m)
         ``dF_k/du_k``.
     """
-    dt = jnp.diff(t)
-
-    def jac(tk, dtk, xk, uk):
-        return jax.jacfwd(lambda xx, uu: problem.transition(tk, dtk, xx, uu, params), (0, 1))(
-            xk, uk
-        )
-
-    Phi, G = jax.vmap(jac)(t[:-1], dt, x[:-1], u)
-    return Phi, G
+    Phi, G = _jacobians_minor(problem, t, x, u, params)
+    return jnp.moveaxis(Phi, -1, 0), jnp.moveaxis(G, -1, 0)
 
 
 def sensitivities(
@@ -260,10 +274,11 @@ def sensitivities(
 ) -> jax.Array:
     """Sensitivity ``Bs_k = W_{k+1} G_k / dt_k`` (shape ``(N, p, m)``) by the backward
     recursion ``W_N = dh/dx``, ``W_k = W_{k+1} Phi_k`` (discrete eqs. 1.36, 1.37, 1.39)."""
-    Phi, G = discrete_jacobians(problem, t, x, u, params)
+    Phi, G = _jacobians_minor(problem, t, x, u, params)
     WN = jax.jacfwd(problem.output)(x[-1], params)
-    n = Phi.shape[1]
-    J = jnp.concatenate([Phi, G], axis=2)  # (N, n, n + m): one product per step
+    n = Phi.shape[0]
+    # (N, n, n + m): one product per step, time leading for the scan
+    J = jnp.moveaxis(jnp.concatenate([Phi, G], axis=1), -1, 0)
 
     def back(W, Jk):
         # W @ [Phi_k | G_k] as a broadcast multiply-sum: XLA CPU runs tiny matrix

@@ -1,0 +1,160 @@
+"""``vmap_minor`` has ``jax.vmap``'s meaning for every rule of its interpreter."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from softlanding.core.lanes import vmap_minor
+
+B = 5
+
+
+def _rand(*shape, seed=0):
+    return jnp.asarray(np.random.default_rng(seed).normal(size=shape))
+
+
+def _same(f, *args, in_axes=0, out_axes=0, rtol=1e-13):
+    ref = jax.vmap(f, in_axes=in_axes, out_axes=out_axes)(*args)
+    got = vmap_minor(f, in_axes=in_axes, out_axes=out_axes)(*args)
+    jit_got = jax.jit(vmap_minor(f, in_axes=in_axes, out_axes=out_axes))(*args)
+    assert jax.tree.structure(ref) == jax.tree.structure(got)
+    leaves = zip(jax.tree.leaves(ref), jax.tree.leaves(got), jax.tree.leaves(jit_got), strict=True)
+    for r, g, j in leaves:
+        assert np.shape(r) == np.shape(g)
+        assert np.asarray(r).dtype == np.asarray(g).dtype
+        np.testing.assert_allclose(np.asarray(g), np.asarray(r), rtol=rtol, atol=1e-13)
+        np.testing.assert_allclose(np.asarray(j), np.asarray(r), rtol=rtol, atol=1e-13)
+
+
+def test_elementwise_structural_and_reductions():
+    def f(x, y, s):
+        a = jnp.concatenate([x[:2] * s, jnp.sin(x[2:]) + y[0]])
+        b = jnp.stack([a, a**2, jnp.where(a > 0, a, -a)])  # (3, 4)
+        c = b.T.reshape(2, 6)[:, ::2]
+        d = jnp.sum(c, axis=1) + jnp.max(b) - jnp.prod(b[0, :2])
+        e = jnp.expand_dims(d, 0) * jnp.ones((3, 1))
+        parts = jnp.split(x, 2)
+        return d, e, parts[1] - parts[0], (x > 0).astype(jnp.int32), jnp.argmax(b, axis=1)
+
+    _same(f, _rand(B, 4), _rand(B, 3, seed=1), 2.0 + _rand(B, seed=2), in_axes=(0, 0, 0))
+
+
+def test_unbatched_arguments_axes_and_pytrees():
+    def f(p, x):
+        return {"a": p["w"] @ x + p["b"], "n": jnp.linalg.norm(x)}
+
+    params = {"w": _rand(3, 4), "b": _rand(3, seed=1)}
+    _same(f, params, _rand(4, B, seed=2), in_axes=(None, 1), out_axes=-1)
+    # a batched entry inside an otherwise unbatched pytree
+    _same(f, {"w": _rand(B, 3, 4), "b": _rand(3, seed=3)}, _rand(4, seed=4),
+          in_axes=({"w": 0, "b": None}, None))  # fmt: skip
+
+
+def test_output_not_depending_on_the_batch_is_broadcast():
+    _same(lambda x, y: (x * 2.0, y + 1.0), _rand(B, 3), _rand(2), in_axes=(0, None))
+
+
+@pytest.mark.parametrize(
+    "spec,lhs,rhs,axes",
+    [
+        ("ij,j->i", (3, 4), (4,), (0, 0)),
+        ("ij,jk->ik", (3, 4), (4, 2), (0, None)),
+        ("ij,jk->ik", (3, 4), (4, 2), (None, 0)),
+        ("bij,bjk->bik", (2, 3, 4), (2, 4, 2), (0, 0)),
+        ("i,i->", (4,), (4,), (0, 0)),
+        ("ij,kj->ik", (3, 4), (2, 4), (0, 0)),
+    ],
+)
+def test_dot_general(spec, lhs, rhs, axes):
+    def batch_shape(shape, ax):
+        return shape if ax is None else (B,) + shape
+
+    a = _rand(*batch_shape(lhs, axes[0]))
+    b = _rand(*batch_shape(rhs, axes[1]), seed=1)
+    _same(lambda x, y: jnp.einsum(spec, x, y), a, b, in_axes=axes)
+
+
+def test_large_dot_uses_the_fallback():
+    a, b = _rand(B, 40, 40), _rand(40, 40, seed=1)
+    _same(lambda x, y: x @ y, a, b, in_axes=(0, None), rtol=1e-12)
+
+
+def test_cond_batched_and_unbatched_index():
+    def f(x, k):
+        return jax.lax.cond(x[0] > 0, lambda z: z * 2.0, lambda z: z - 1.0, x), jax.lax.switch(
+            k, [lambda z: z, lambda z: -z, lambda z: z * z], x
+        )
+
+    _same(f, _rand(B, 3), jnp.arange(B) % 3, in_axes=(0, 0))
+    _same(f, _rand(B, 3), 1, in_axes=(0, None))
+
+
+def test_while_with_batched_and_unbatched_predicate():
+    def count(x):  # batched trip count
+        def body(c):
+            i, v = c
+            return i + 1, v * 0.5
+
+        return jax.lax.while_loop(lambda c: c[1].max() > 1e-3, body, (0, x))
+
+    _same(count, jnp.abs(_rand(B, 3)) * 10.0 ** jnp.arange(B)[:, None])
+
+    def fixed(x):  # unbatched trip count, batched carry
+        return jax.lax.fori_loop(0, 7, lambda i, v: v * 1.1 + i, x)
+
+    _same(fixed, _rand(B, 3))
+
+
+def test_scan_with_batched_consts_carry_and_xs():
+    def f(x0, xs, w):
+        def step(c, xk):
+            c = jnp.tanh(c * w + xk)
+            return c, c.sum()
+
+        return jax.lax.scan(step, x0, xs)
+
+    _same(f, _rand(B, 3), _rand(B, 6, 3, seed=1), _rand(3, seed=2), in_axes=(0, 0, None))
+    _same(f, _rand(3), _rand(6, 3, seed=1), _rand(B, 3, seed=2), in_axes=(None, None, 0))
+
+
+def test_custom_jvp_and_fallback_primitives():
+    def f(x):
+        a = jax.nn.relu(x) + jax.nn.softplus(x)  # custom_jvp functions
+        return jnp.cumsum(a), jnp.sort(x), jnp.linalg.solve(jnp.eye(3) * 2.0 + jnp.outer(x, x), x)
+
+    _same(f, _rand(B, 3), rtol=1e-12)
+
+
+def test_forward_jacobian_of_an_rk4_step_matches_vmap():
+    from softlanding.gmpsp.solver import Problem
+    from softlanding.lunar import model
+
+    prob = Problem(model.dynamics, model.position_velocity, substeps=2)
+    par = model.make_params()
+
+    def jac(dt, x, u):
+        return jax.jacfwd(lambda xx, uu: prob.transition(0.0, dt, xx, uu, par), (0, 1))(x, u)
+
+    x = jnp.asarray([1.0, 2.0, 150.0, 3.0, -2.0, -4.0, 500.0]) + _rand(B, 7)
+    u = _rand(B, 3, seed=1) + jnp.asarray([0.0, 0.0, 1.6])
+    _same(jac, jnp.full(B, 0.5), x, u, rtol=1e-12)
+
+
+def test_composes_with_jit_vmap_and_grad_inside():
+    f = vmap_minor(jax.grad(lambda x: jnp.sum(jnp.sin(x) * x)))
+    x = _rand(4, B, 3)
+    np.testing.assert_allclose(
+        jax.jit(jax.vmap(f))(x), jax.vmap(jax.vmap(jax.grad(lambda z: jnp.sum(jnp.sin(z) * z))))(x)
+    )
+
+
+def test_bad_axes_are_refused():
+    with pytest.raises(ValueError, match="batched argument"):
+        vmap_minor(lambda x: x, in_axes=None)(jnp.ones(3))
+    with pytest.raises(ValueError, match="batch size"):
+        vmap_minor(lambda x, y: x + y)(jnp.ones((2, 3)), jnp.ones((4, 3)))
+    with pytest.raises(ValueError, match="in_axes has"):
+        vmap_minor(lambda x, y: x + y, in_axes=(0,))(jnp.ones((2, 3)), jnp.ones((2, 3)))
