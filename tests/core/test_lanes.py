@@ -158,3 +158,24 @@ def test_bad_axes_are_refused():
         vmap_minor(lambda x, y: x + y)(jnp.ones((2, 3)), jnp.ones((4, 3)))
     with pytest.raises(ValueError, match="in_axes has"):
         vmap_minor(lambda x, y: x + y, in_axes=(0,))(jnp.ones((2, 3)), jnp.ones((2, 3)))
+
+
+def test_indexing_primitives_with_static_and_traced_indices():
+    def f(x, i):
+        m = jnp.outer(x, x)
+        return (
+            jnp.diag(m),
+            m[jnp.arange(3), jnp.arange(3)],  # gather
+            m.at[1].set(x),  # scatter
+            m.at[0:2, 2].add(x[:2]),  # scatter-add
+            m.at[2, 1].multiply(3.0),
+            jnp.pad(x, (1, 2)),
+            jnp.stack([x, 2 * x], axis=1),
+            jax.lax.dynamic_slice(m, (1, 0), (2, 2)),
+            jax.lax.dynamic_update_slice(m, x[:2, None], (0, 1)),
+            x[i],  # traced index: unbatched here
+            jax.lax.dynamic_slice(x, (i,), (2,)),
+        )
+
+    _same(f, _rand(B, 3), 1, in_axes=(0, None))
+    _same(f, _rand(B, 3), jnp.arange(B) % 2, in_axes=(0, 0))  # batched indices: fallback

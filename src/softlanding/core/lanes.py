@@ -272,17 +272,18 @@ def _elementwise(eqn: Any, invals: Sequence[Value], size: int) -> list[Value]:
     return [(o, True) for o in _bind_plain(eqn, args)]
 
 
-def _batched_all(invals: Sequence[Value], eqn: Any, size: int) -> list[Any]:
+def _batched_all(invals: Sequence[Value], invars: Sequence[Any], size: int) -> list[Any]:
+    """The arrays of ``invals``, unbatched ones broadcast (``invars`` give their shapes)."""
     return [
         v if b else _to_batched(v, tuple(var.aval.shape), size)
-        for (v, b), var in zip(invals, eqn.invars, strict=True)
+        for (v, b), var in zip(invals, invars, strict=True)
     ]
 
 
 def _same_params_append_none(eqn: Any, invals: Sequence[Value], size: int) -> list[Value]:
     """Primitives whose parameters name leading axes only (reductions, squeeze, split,
     concatenate): the appended batch axis needs no change."""
-    args = _batched_all(invals, eqn, size)
+    args = _batched_all(invals, eqn.invars, size)
     params = dict(eqn.params)
     if "out_sharding" in params:
         params["out_sharding"] = None
@@ -378,6 +379,64 @@ def _dot_general(eqn: Any, invals: Sequence[Value], size: int) -> list[Value]:
     if nc:
         prod = jnp.sum(prod, axis=tuple(range(nbat + nlf + nrf, nbat + nlf + nrf + nc)))
     return [(prod, True)]
+
+
+def _pad(eqn: Any, invals: Sequence[Value], size: int) -> list[Value]:
+    (x, _), (pad_value, pb) = invals
+    if pb:
+        return NotImplemented
+    config = tuple(eqn.params["padding_config"]) + ((0, 0, 0),)
+    return [(lax.pad(x, jnp.asarray(pad_value, dtype=x.dtype), config), True)]
+
+
+def _gather(eqn: Any, invals: Sequence[Value], size: int) -> list[Value]:
+    """Gather from a batched operand at unbatched indices: the batch is one more offset
+    (window) axis, taken whole and placed last in the output."""
+    (x, _), (_, ib) = invals
+    if ib:
+        return NotImplemented
+    p = dict(eqn.params)
+    dn = p["dimension_numbers"]
+    out_rank = len(eqn.outvars[0].aval.shape)
+    p["dimension_numbers"] = dn._replace(offset_dims=tuple(dn.offset_dims) + (out_rank,))
+    p["slice_sizes"] = tuple(p["slice_sizes"]) + (size,)
+    return [(eqn.primitive.bind(x, invals[1][0], **p), True)]
+
+
+def _scatter(eqn: Any, invals: Sequence[Value], size: int) -> list[Value]:
+    """Scatter at unbatched indices into a batched operand: the batch is one more window
+    axis of the updates (their last), mapped to the operand's last axis."""
+    if invals[1][1] or len(invals) != 3:
+        return NotImplemented
+    operand, updates = _batched_all([invals[0], invals[2]], [eqn.invars[0], eqn.invars[2]], size)
+    p = dict(eqn.params)
+    dn = p["dimension_numbers"]
+    rank_u = len(eqn.invars[2].aval.shape)
+    p["dimension_numbers"] = dn._replace(
+        update_window_dims=tuple(dn.update_window_dims) + (rank_u,)
+    )
+    bp = eqn.primitive.get_bind_params(p)
+    subfuns, params = bp if isinstance(bp, tuple) else ((), bp)
+    out = eqn.primitive.bind(*subfuns, operand, invals[1][0], updates, **params)
+    return [(out, True)]
+
+
+def _dynamic_slice(eqn: Any, invals: Sequence[Value], size: int) -> list[Value]:
+    (x, _), idx = invals[0], invals[1:]
+    if any(b for _, b in idx) or not idx:
+        return NotImplemented
+    zero = jnp.zeros((), dtype=jnp.asarray(idx[0][0]).dtype)
+    sizes = tuple(eqn.params["slice_sizes"]) + (size,)
+    return [(lax.dynamic_slice(x, [v for v, _ in idx] + [zero], sizes), True)]
+
+
+def _dynamic_update_slice(eqn: Any, invals: Sequence[Value], size: int) -> list[Value]:
+    idx = invals[2:]
+    if any(b for _, b in idx) or not idx:
+        return NotImplemented
+    operand, update = _batched_all(invals[:2], eqn.invars[:2], size)
+    zero = jnp.zeros((), dtype=jnp.asarray(idx[0][0]).dtype)
+    return [(lax.dynamic_update_slice(operand, update, [v for v, _ in idx] + [zero]), True)]
 
 
 def _inline_call(eqn: Any, invals: Sequence[Value], size: int) -> list[Value]:
@@ -552,6 +611,20 @@ def _scan(eqn: Any, invals: Sequence[Value], size: int) -> list[Value]:
 
 _RULES: dict[str, Callable[..., Any]] = {
     "slice": _slice,
+    "stack": _same_params_append_none,
+    "pad": _pad,
+    "gather": _gather,
+    "scatter": _scatter,
+    "scatter-add": _scatter,
+    "scatter_add": _scatter,
+    "scatter-mul": _scatter,
+    "scatter_mul": _scatter,
+    "scatter-min": _scatter,
+    "scatter_min": _scatter,
+    "scatter-max": _scatter,
+    "scatter_max": _scatter,
+    "dynamic_slice": _dynamic_slice,
+    "dynamic_update_slice": _dynamic_update_slice,
     "squeeze": _same_params_append_none,
     "concatenate": _same_params_append_none,
     "split": _same_params_append_none,
