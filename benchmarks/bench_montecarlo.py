@@ -170,10 +170,13 @@ def main() -> None:
         "(devices column, at most the core count) and little beyond it: the per-run work "
         "(51 warm-started G-MPSP solves per lunar landing; 20 000 steps of plant, EKF, three "
         "RBF networks and both loops per quadrotor landing) is arithmetic on vectors of 3 to "
-        "16 elements that `vmap` stacks along the leading axis, which XLA CPU vectorises "
-        "poorly. The 10x target is out of reach on 2 cores; it needs more cores (Dask "
-        "workers) or an accelerator. The machine is shared, so the loop sample and the "
-        "batched campaign may not see the same load.",
+        "16 elements. Much of it does not vectorise across the batch in either layout: XLA "
+        "CPU accumulates reductions (the small matrix products of the EKF and the networks) "
+        "one element at a time and calls scalar sin/cos, and putting the batch on the minor "
+        "axis (`softlanding.core.lanes.vmap_minor`) did not make these chunks faster "
+        "(docs/performance.md). The 10x target is out of reach on 2 cores; it needs more "
+        "cores (Dask workers) or an accelerator. The machine is shared, so the loop sample "
+        "and the batched campaign may not see the same load.",
     ]
     body = "\n".join(lines)
     print(body)

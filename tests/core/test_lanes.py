@@ -16,10 +16,11 @@ def _rand(*shape, seed=0):
     return jnp.asarray(np.random.default_rng(seed).normal(size=shape))
 
 
-def _same(f, *args, in_axes=0, out_axes=0, rtol=1e-13):
+def _same(f, *args, in_axes=0, out_axes=0, rtol=1e-13, jit=True):
     ref = jax.vmap(f, in_axes=in_axes, out_axes=out_axes)(*args)
     got = vmap_minor(f, in_axes=in_axes, out_axes=out_axes)(*args)
-    jit_got = jax.jit(vmap_minor(f, in_axes=in_axes, out_axes=out_axes))(*args)
+    jitted = jax.jit(vmap_minor(f, in_axes=in_axes, out_axes=out_axes)) if jit else None
+    jit_got = jitted(*args) if jit else got
     assert jax.tree.structure(ref) == jax.tree.structure(got)
     leaves = zip(jax.tree.leaves(ref), jax.tree.leaves(got), jax.tree.leaves(jit_got), strict=True)
     for r, g, j in leaves:
@@ -179,3 +180,26 @@ def test_indexing_primitives_with_static_and_traced_indices():
 
     _same(f, _rand(B, 3), 1, in_axes=(0, None))
     _same(f, _rand(B, 3), jnp.arange(B) % 2, in_axes=(0, 0))  # batched indices: fallback
+
+
+def test_review_findings_dtypes_static_arguments_and_nested_axes():
+    # integer and bool contractions keep their dtype (and wrap-around) as jax.vmap does
+    a = jnp.arange(24, dtype=jnp.int32).reshape(2, 3, 4)
+    b = jnp.arange(8, dtype=jnp.int32).reshape(4, 2)
+    _same(lambda x, y: x @ y, a, b, in_axes=(0, None))
+    _same(lambda x, y: x @ y, a > 5, b > 2, in_axes=(0, None))
+    _same(lambda x, y: x @ y, a.astype(jnp.int8) * 20, b.astype(jnp.int8) * 30, in_axes=(0, None))
+    # weak types: a Python scalar does not promote a float32 batch
+    x32 = jnp.ones((4, 3), jnp.float32)
+    _same(lambda x, s: x * s, x32, 2.0, in_axes=(0, None))
+    _same(lambda p, x: p["k"] * x, {"k": 0.5}, x32, in_axes=(None, 0))
+    # unbatched arguments are passed as they are, so static uses work
+    X = _rand(B, 4)
+    _same(lambda x, n: x[:n], X, 2, in_axes=(0, None), jit=False)
+    _same(lambda x, flag: x * 2 if flag else x, X, True, in_axes=(0, None), jit=False)
+    # a list inside in_axes
+    _same(lambda xs: xs[0] + xs[1], [X, _rand(4, seed=1)], in_axes=([0, None],))
+
+
+def test_checkpointed_function():
+    _same(jax.checkpoint(lambda x: jnp.sin(x) * x), _rand(B, 3))

@@ -13,11 +13,13 @@ with the batch on the minor axis.
 
 What
 ----
-:func:`vmap_minor` has ``jax.vmap``'s meaning (same ``in_axes``/``out_axes`` conventions
-for pytrees, same results up to floating-point rounding of reordered sums) but evaluates the
-function with every batched intermediate of shape ``aval.shape + (B,)``: the batch is the
-contiguous axis, so ``x[i]`` of a batch of vectors is a contiguous ``(B,)`` row and each
-elementwise operation is one vectorised loop over ``B``.
+:func:`vmap_minor` has ``jax.vmap``'s meaning for evaluation (``in_axes`` as an int,
+``None`` or a pytree prefix per positional argument, one int ``out_axes``; the same values,
+dtypes and shapes, up to the rounding of sums taken in another order) but computes with
+every batched intermediate of shape ``aval.shape + (B,)``: the batch is the contiguous
+axis, so ``x[i]`` of a batch of vectors is a contiguous ``(B,)`` row and each elementwise
+operation is one vectorised loop over ``B``. Unbatched arguments are passed to ``fun`` as
+they are (static uses such as ``x[:n]`` work, as with ``jax.vmap``).
 
 How
 ---
@@ -26,26 +28,33 @@ small interpreter. Each equation is evaluated on the batched values with a batch
 
 * elementwise primitives: unbatched operands are broadcast, the primitive is bound as is;
 * structural primitives (``slice``, ``squeeze``, ``reshape``, ``broadcast_in_dim``,
-  ``concatenate``, ``split``, ``transpose``, reductions): the batch axis is appended to the
-  primitive's parameters;
+  ``concatenate``, ``split``, ``stack``, ``transpose``, ``pad``, reductions; ``gather``,
+  ``scatter*``, ``dynamic_slice`` and ``dynamic_update_slice`` at unbatched indices): the
+  batch axis is appended to the primitive's parameters;
 * ``dot_general`` of small operands: a broadcast multiply and a sum over the contracted
-  axes, which XLA fuses into one loop (a dot kernel per tiny product is slow on CPU);
-* ``jit``/``pjit`` and ``custom_jvp``/``custom_vjp`` calls: their bodies are evaluated
-  inline (primal semantics; see *Limits*);
+  axes, accumulated in the output dtype (a dot kernel per tiny product is slow on CPU);
+* ``jit`` and ``checkpoint`` bodies and ``custom_jvp``/``custom_vjp`` functions: evaluated
+  inline (their primal computation, see *Limits*);
 * control flow: ``cond`` with a batched index evaluates every branch and selects;
   ``while`` with a batched predicate runs until no lane continues and freezes finished
   lanes (as ``jax.vmap`` does); ``scan`` carries the batch on the minor axis;
-* any other primitive falls back to ``jax.vmap`` of that one equation (correct, with the
-  batch moved to the front and back around it).
+* any other primitive (and the cases above with batched indices) falls back to
+  ``jax.vmap`` of that one equation: correct, with the batch moved to the front and back
+  around it.
 
 Equations whose inputs are all unbatched are evaluated unbatched, once.
 
 Limits
 ------
-* The interpreter evaluates; it does not define derivative rules of its own. Differentiate
-  *inside* (``vmap_minor(jax.jacfwd(f))``, as the G-MPSP sensitivity pass does). Derivatives
-  taken *through* ``vmap_minor`` are those of the traced primal operations, so a
-  ``custom_jvp`` rule of a function inside is not used.
+* The interpreter evaluates; it defines no derivative rules. Differentiate *inside*
+  (``vmap_minor(jax.jacfwd(f))``, as the G-MPSP sensitivity pass does). Derivatives taken
+  *through* ``vmap_minor`` are those of the traced primal operations: the custom rule of a
+  ``custom_jvp``/``custom_vjp`` function inside is not used, so e.g. the gradient of
+  ``jax.nn.relu`` at 0 or of ``jax.nn.softplus`` at 0 differs from ``jax.vmap``'s, and a
+  ``custom_vjp`` around a ``while_loop`` cannot be reverse-differentiated.
+* No ``axis_name``/``axis_size``, keyword arguments or pytree ``out_axes``.
+* Each loop body is traced a few times to find which carries are batched, so deeply
+  nested loops take longer to trace (not to run).
 * Side effects (callbacks, prints) inside are evaluated by the ``jax.vmap`` fallback.
 """
 
@@ -78,7 +87,7 @@ _REDUCTIONS = frozenset(
     ["reduce_sum", "reduce_max", "reduce_min", "reduce_prod", "reduce_and", "reduce_or"]
     + ["argmax", "argmin"]
 )
-_INLINE_CALLS = frozenset(["pjit", "jit", "closed_call", "core_call", "remat", "checkpoint"])
+_INLINE_CALLS = frozenset(["pjit", "jit", "closed_call", "core_call", "remat2", "checkpoint"])
 
 
 def vmap_minor(
@@ -125,20 +134,25 @@ def vmap_minor(
         (size,) = sizes
         examples = []
         values = []
-        for x, ax in zip(leaves, leaf_axes, strict=True):
-            x = jnp.asarray(x)
+        pos = []
+        for k, (x, ax) in enumerate(zip(leaves, leaf_axes, strict=True)):
             if ax is None:
-                examples.append(jax.ShapeDtypeStruct(x.shape, x.dtype))
-                values.append((x, False))
-            else:
-                ax = ax % x.ndim
-                shape = x.shape[:ax] + x.shape[ax + 1 :]
-                examples.append(jax.ShapeDtypeStruct(shape, x.dtype))
-                values.append((jnp.moveaxis(x, ax, -1), True))
+                continue  # unbatched leaves are closed over as they are (as jax.vmap passes them)
+            x = jnp.asarray(x)
+            ax = ax % x.ndim
+            shape = x.shape[:ax] + x.shape[ax + 1 :]
+            examples.append(
+                jax.ShapeDtypeStruct(shape, x.dtype, weak_type=getattr(x, "weak_type", False))
+            )
+            values.append((jnp.moveaxis(x, ax, -1), True))
+            pos.append(k)
 
         counts = [t.num_leaves for t in treedefs]
 
-        def flat_fun(*flat: Any) -> Any:
+        def flat_fun(*batched: Any) -> Any:
+            flat = list(leaves)
+            for k, v in zip(pos, batched, strict=True):
+                flat[k] = v
             rebuilt = []
             i = 0
             for tdef, c in zip(treedefs, counts, strict=True):
@@ -162,18 +176,13 @@ def vmap_minor(
 def _broadcast_prefix(ax: Any, tree: Any, n: int) -> list[int | None]:
     if ax is None or isinstance(ax, int):
         return [ax] * n
-    flat = jax.tree_util.tree_leaves(
-        jax.tree_util.tree_map(
-            lambda a, sub: [a] * len(jax.tree_util.tree_leaves(sub)),
-            ax,
-            tree,
-            is_leaf=lambda z: z is None,
-        ),
-        is_leaf=lambda z: isinstance(z, list),
-    )
     out: list[int | None] = []
-    for item in flat:
-        out.extend(item)
+    jax.tree_util.tree_map(
+        lambda a, sub: out.extend([a] * len(jax.tree_util.tree_leaves(sub))),
+        ax,
+        tree,
+        is_leaf=lambda z: z is None,
+    )
     if len(out) != n:
         raise ValueError("in_axes does not match the structure of the arguments")
     return out
@@ -347,8 +356,8 @@ def _dot_general(eqn: Any, invals: Sequence[Value], size: int) -> list[Value]:
     )
     if work > _DOT_EXPAND_MAX:
         return NotImplemented
-    pet = eqn.params.get("preferred_element_type")
-    dtype = pet if pet is not None else jnp.result_type(lhs, rhs)
+    out_dtype = eqn.outvars[0].aval.dtype
+    dtype = jnp.float32 if out_dtype in (jnp.float16, jnp.bfloat16) else out_dtype
     full = (
         tuple(lshape[i] for i in lbat)
         + tuple(lshape[i] for i in lfree)
@@ -377,8 +386,13 @@ def _dot_general(eqn: Any, invals: Sequence[Value], size: int) -> list[Value]:
     R = place(rhs, rb, rbat, rfree, rc, nbat + nlf)
     prod = L * R
     if nc:
-        prod = jnp.sum(prod, axis=tuple(range(nbat + nlf + nrf, nbat + nlf + nrf + nc)))
-    return [(prod, True)]
+        axes = tuple(range(nbat + nlf + nrf, nbat + nlf + nrf + nc))
+        prod = (
+            jnp.any(prod, axis=axes)
+            if dtype == jnp.bool_
+            else jnp.sum(prod, axis=axes, dtype=dtype)
+        )
+    return [(prod.astype(out_dtype), True)]
 
 
 def _pad(eqn: Any, invals: Sequence[Value], size: int) -> list[Value]:

@@ -106,17 +106,20 @@ class PackedFunction:
             raise ValueError(f"arguments do not match the compiled signature: {tree}")
         parts = []
         for v, (shape, dtype) in zip(leaves, self._in_specs, strict=True):
-            raw = np.asarray(v)
+            raw = v if type(v) is np.ndarray else np.asarray(v)
             if raw.dtype.kind not in "biuf":
                 raise ValueError(f"argument dtype {raw.dtype} is not real or bool")
-            a = raw.astype(np.float64)
-            if a.shape != shape:
-                raise ValueError(f"argument shape {a.shape} does not match the compiled {shape}")
-            if dtype.kind in "biu" and not np.array_equal(a.astype(dtype), raw):
-                # a fraction for an integer leaf, 0.5 for a bool, or an integer beyond 2**53
+            if raw.shape != shape:
+                raise ValueError(f"argument shape {raw.shape} does not match the compiled {shape}")
+            # a fraction for an integer leaf, 0.5 for a bool, or an integer beyond 2**53 (a
+            # leaf already of a <= 32-bit compiled dtype always fits float64: not checked)
+            checked = dtype.kind in "biu" and (raw.dtype != dtype or dtype.itemsize > 4)
+            if checked and not np.array_equal(raw.astype(np.float64).astype(dtype), raw):
                 raise ValueError(f"argument values do not fit the compiled dtype {dtype}")
-            parts.append(a.ravel())
-        return np.concatenate(parts) if parts else np.zeros(0)
+            parts.append(raw.reshape(-1))
+        if not parts:
+            return np.zeros(0)
+        return np.concatenate(parts, dtype=np.float64)
 
     def call_packed(self, z: Any) -> jax.Array:
         """Run on a packed input vector (from :meth:`pack`); returns the packed output."""

@@ -70,6 +70,11 @@ are the ones reported. Other outcomes are :class:`Status` ``MAX_ITERATIONS``, ``
 the rollout or the update). Only ``CONVERGED`` is a solution; the result of any other status
 is the last finite iterate, for diagnosis only.
 
+The transition Jacobians ``Phi_k``, ``G_k`` of all N steps are computed at once, by
+forward-mode autodiff of one transition (``jax.jacfwd``) vectorised over the steps with
+:func:`softlanding.core.lanes.vmap_minor`: same values as ``jax.vmap``, with time as the
+contiguous (SIMD) axis, which halves the cost of this pass on CPU (docs/performance.md).
+
 Everything is traceable: the rollout and the backward recursion are ``lax.scan`` over
 time, the iterations a ``lax.while_loop``, so :func:`make_solve` returns a pure function
 that may itself be jitted, vmapped or embedded in a larger scan (see
