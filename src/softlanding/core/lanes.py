@@ -77,7 +77,7 @@ _DOT_EXPAND_MAX = 4096
 
 _ELEMENTWISE_NAMES = (
     "abs acos acosh add add_any and asin asinh atan atan2 atanh cbrt ceil clamp conj cos "
-    "cosh copy copy_p digamma div eq erf erf_inv erfc exp exp2 expm1 floor ge gt imag "
+    "cosh copy digamma div eq erf erf_inv erfc exp exp2 expm1 floor ge gt imag "
     "integer_pow is_finite le lgamma log log1p logistic lt max min mul ne neg nextafter not "
     "or pow real rem round rsqrt select_n sign sin sinh sqrt square sub tan tanh xor "
     "convert_element_type reduce_precision"
@@ -87,7 +87,7 @@ _REDUCTIONS = frozenset(
     ["reduce_sum", "reduce_max", "reduce_min", "reduce_prod", "reduce_and", "reduce_or"]
     + ["argmax", "argmin"]
 )
-_INLINE_CALLS = frozenset(["pjit", "jit", "closed_call", "core_call", "remat2", "checkpoint"])
+_INLINE_CALLS = frozenset(["pjit", "jit", "closed_call", "remat2", "checkpoint"])
 
 
 def vmap_minor(
@@ -531,10 +531,13 @@ def _cond(eqn: Any, invals: Sequence[Value], size: int) -> list[Value]:
     return out
 
 
-def _fixed_point(body: Any, n_pre: int, pre: Sequence[bool], carry: list[bool], size: int):
-    """Carry flags stable under ``body`` (inputs ``pre + carry``, first outputs the carry)."""
+def _fixed_point(
+    body: Any, pre: Sequence[bool], carry: list[bool], post: Sequence[bool], size: int
+) -> list[bool]:
+    """Carry flags stable under ``body`` (inputs ``pre + carry + post``, first outputs the
+    carry): a carry is batched if it starts batched or the body makes it so."""
     while True:
-        out = _flags(body, list(pre) + carry, size)[: len(carry)]
+        out = _flags(body, list(pre) + carry + list(post), size)[: len(carry)]
         new = [a or b for a, b in zip(carry, out, strict=True)]
         if new == carry:
             return carry
@@ -547,7 +550,7 @@ def _while(eqn: Any, invals: Sequence[Value], size: int) -> list[Value]:
     nc, nb = p["cond_nconsts"], p["body_nconsts"]
     cconsts, bconsts, init = invals[:nc], invals[nc : nc + nb], list(invals[nc + nb :])
     avals = [v.aval for v in eqn.outvars]
-    flags = _fixed_point(bj, nb, [b for _, b in bconsts], [b for _, b in init], size)
+    flags = _fixed_point(bj, [b for _, b in bconsts], [b for _, b in init], [], size)
     pred_batched = _flags(cj, [b for _, b in cconsts] + flags, size)[0]
     if pred_batched:
         flags = [True] * len(init)
@@ -590,14 +593,9 @@ def _scan(eqn: Any, invals: Sequence[Value], size: int) -> list[Value]:
     consts, init, xs = invals[:ncon], list(invals[ncon : ncon + ncar]), invals[ncon + ncar :]
     car_avals = [v.aval for v in eqn.outvars[:ncar]]
     x_flags = [b for _, b in xs]
-    carry_flags = [b for _, b in init]
-    while True:
-        out = _flags(body, [b for _, b in consts] + carry_flags + x_flags, size)[:ncar]
-        new = [a or b for a, b in zip(carry_flags, out, strict=True)]
-        if new == carry_flags:
-            break
-        carry_flags = new
-    y_flags = _flags(body, [b for _, b in consts] + carry_flags + x_flags, size)[ncar:]
+    c_flags = [b for _, b in consts]
+    carry_flags = _fixed_point(body, c_flags, [b for _, b in init], x_flags, size)
+    y_flags = _flags(body, c_flags + carry_flags + x_flags, size)[ncar:]
     init = _force(init, car_avals, carry_flags, size)
 
     def step(carry: Sequence[Any], x: Sequence[Any]) -> tuple[list[Any], list[Any]]:
@@ -630,13 +628,9 @@ _RULES: dict[str, Callable[..., Any]] = {
     "gather": _gather,
     "scatter": _scatter,
     "scatter-add": _scatter,
-    "scatter_add": _scatter,
     "scatter-mul": _scatter,
-    "scatter_mul": _scatter,
     "scatter-min": _scatter,
-    "scatter_min": _scatter,
     "scatter-max": _scatter,
-    "scatter_max": _scatter,
     "dynamic_slice": _dynamic_slice,
     "dynamic_update_slice": _dynamic_update_slice,
     "squeeze": _same_params_append_none,
