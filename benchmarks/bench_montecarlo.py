@@ -53,6 +53,57 @@ from softlanding.montecarlo.stats import add_success_columns  # noqa: E402
 QUAD_ADAPTIVE = "softlanding.montecarlo.quadrotor:ADAPTIVE_ONLY"
 
 
+def _flops(fn, *args) -> float:
+    """XLA's floating-point operation count of one call of ``jax.jit(fn)(*args)``."""
+    ca = jax.jit(fn).lower(*args).compile().cost_analysis()
+    ca = ca[0] if isinstance(ca, list) else ca
+    return float(ca.get("flops", 0.0)) + float(ca.get("transcendentals", 0.0))
+
+
+def quadrotor_flops_per_run(nominal) -> float:
+    """Floating-point operations of one 20 s adaptive landing (XLA cost analysis).
+
+    XLA counts a loop body once, so this counts one control step (sensors, controller, RK4,
+    events, metrics) plus one step's share of a noise block, times the number of steps.
+    Library calls (``atan2``) count as one operation each.
+    """
+    import jax.numpy as jnp
+
+    from softlanding.montecarlo.quadrotor import _case
+    from softlanding.quadrotor import closed_loop as cl
+
+    p, st = _case(nominal)
+    step = _flops(lambda c, n: cl._step_active(c, n, p, st)[0], cl.initial_carry(p), jnp.zeros(18))
+    noise = _flops(lambda k: cl._noise_block(k, 0, cl.NOISE_BLOCK), jax.random.key(0))
+    return (step + noise / cl.NOISE_BLOCK) * st.n_steps
+
+
+def arithmetic_ceiling() -> float:
+    """Best float64 rate [flop/s] of XLA CPU here on ideal work: a degree-16 polynomial
+    (Horner, one multiply-add per coefficient) over 4096 lanes in a compiled loop, one device.
+    """
+    import jax.numpy as jnp
+
+    coeffs = [1.0 / (k + 2) for k in range(16)]
+
+    def body(_, x):
+        acc = jnp.full_like(x, coeffs[-1])
+        for c in coeffs[-2::-1]:
+            acc = c + x * acc
+        return 0.5 * x + 1e-3 * acc  # keeps |x| bounded, feeds the next iteration
+
+    iters, lanes = 2000, 4096
+    f = jax.jit(lambda x: jax.lax.fori_loop(0, iters, body, x))
+    x = jnp.linspace(-0.5, 0.5, lanes)
+    f(x).block_until_ready()
+    best = np.inf
+    for _ in range(5):
+        t0 = time.perf_counter()
+        f(x).block_until_ready()
+        best = min(best, time.perf_counter() - t0)
+    return (2 * 15 + 3) * lanes * iters / best
+
+
 def bench(vehicle: str, runs: int, chunk: int, sample: int, sets: list[str]) -> dict[str, float]:
     """Time one campaign batched and a sample of its runs one by one."""
     adapter = load_adapter(vehicle)
@@ -76,7 +127,9 @@ def bench(vehicle: str, runs: int, chunk: int, sample: int, sets: list[str]) -> 
     for k in idx:
         jax.block_until_ready(evaluate_indices(one, np.array([k])))
     loop_per_run = (time.perf_counter() - t0) / sample
+    flops = quadrotor_flops_per_run(c.cfg.nominal) if vehicle == QUAD_ADAPTIVE else None
     return {
+        "flops_per_run": flops,
         "runs": runs,
         "chunk": chunk,
         "devices": c.devices,
@@ -105,6 +158,8 @@ def main() -> None:
     ap.add_argument("--no-write", action="store_true", help="print only")
     args = ap.parse_args()
     quad2 = args.quad_runs if args.quad2_runs is None else args.quad2_runs
+    ceiling = arithmetic_ceiling()
+    print(f"arithmetic ceiling {ceiling / 1e9:.1f} Gflop/s", flush=True)
     rows = []
     # label -> (vehicle, runs, chunk, target for 1000 runs [s] or None)
     cases = {
@@ -161,6 +216,24 @@ def main() -> None:
         f"batched vs {r['loop_per_run_s'] * 1e3:.1f} ms one by one"
         for label, _, r in rows
     )
+    rate_lines = []
+    for label, _, r in rows:
+        f = r["flops_per_run"]
+        if not f:
+            continue
+        one_rate = f / r["loop_per_run_s"]
+        dev_rate = f * r["runs"] / (r["batched_s"] * r["devices"])
+        need = 10.0 * one_rate / r["devices"]
+        rate_lines.append(
+            f"Arithmetic rate, {label}: {f / 1e9:.2f} Gflop per landing (XLA cost analysis of "
+            f"one control step and its share of the noise, times the steps). One by one: "
+            f"{one_rate / 1e9:.1f} Gflop/s on one device; batched: {dev_rate / 1e9:.1f} Gflop/s "
+            f"per device. A 10x speed-up on {r['devices']} devices needs {need / 1e9:.1f} "
+            f"Gflop/s per device; the best rate XLA CPU reaches here on ideal vectorised "
+            f"float64 work (a degree-16 polynomial over 4096 lanes, `arithmetic_ceiling`) is "
+            f"{ceiling / 1e9:.1f} Gflop/s."
+        )
+    lines += [*(["", *rate_lines] if rate_lines else [])]
     lines += [
         "",
         "Reading: `import softlanding` makes XLA CPU compile every `lax.scan`/`while` loop into "

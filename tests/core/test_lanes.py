@@ -203,3 +203,15 @@ def test_review_findings_dtypes_static_arguments_and_nested_axes():
 
 def test_checkpointed_function():
     _same(jax.checkpoint(lambda x: jnp.sin(x) * x), _rand(B, 3))
+
+
+def test_optimization_barrier_keeps_the_minor_layout():
+    def f(x, y):
+        a, b = jax.lax.optimization_barrier((2.0 * x, y))  # batched and unbatched operands
+        return a + b[0], b
+
+    _same(f, _rand(B, 3), jnp.arange(2.0), in_axes=(0, None))
+    jaxpr = jax.make_jaxpr(vmap_minor(f, in_axes=(0, None)))(_rand(B, 3), jnp.arange(2.0))
+    # its own rule, not the jax.vmap fallback: the barrier sees the batch-last (3, B) value
+    (bar,) = [e for e in jaxpr.jaxpr.eqns if e.primitive.name == "optimization_barrier"]
+    assert bar.invars[0].aval.shape == (3, B)

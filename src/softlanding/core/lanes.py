@@ -621,7 +621,15 @@ def _scan(eqn: Any, invals: Sequence[Value], size: int) -> list[Value]:
     return list(zip(carry, carry_flags, strict=True)) + list(zip(ys, y_flags, strict=True))
 
 
+def _barrier(eqn: Any, invals: Sequence[Value], size: int) -> list[Value]:
+    """``optimization_barrier`` is an identity on its operands: layout-agnostic."""
+    del eqn, size
+    outs = lax.optimization_barrier([v for v, _ in invals])
+    return list(zip(outs, [b for _, b in invals], strict=True))
+
+
 _RULES: dict[str, Callable[..., Any]] = {
+    "optimization_barrier": _barrier,
     "slice": _slice,
     "stack": _same_params_append_none,
     "pad": _pad,

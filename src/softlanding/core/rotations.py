@@ -10,7 +10,9 @@ Conventions (z up, body x forward, y left):
   determined by deriving the body angular velocity of ``R_t`` (the report does not say which way
   it maps); ``det R_r = cos(theta)``, so it is singular only at ``theta = +-90 deg``.
 
-Everything here is traceable by JAX (``jit``/``vmap``/``grad``).
+Everything here is traceable by JAX (``jit``/``vmap``/``grad``). Sines and cosines come from
+:func:`softlanding.core.trig.sincos` (vectorisable by XLA CPU, within 2 ulp of the C library),
+one call on the whole angle vector per matrix, so that XLA merges the repeats of one step.
 """
 
 from __future__ import annotations
@@ -18,22 +20,24 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from softlanding.core.trig import sincos
+
 
 def rot_x(a: jax.Array) -> jax.Array:
     """Active rotation about x by ``a`` [rad], shape (3, 3)."""
-    c, s = jnp.cos(a), jnp.sin(a)
+    s, c = sincos(a)
     return jnp.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
 
 
 def rot_y(a: jax.Array) -> jax.Array:
     """Active rotation about y by ``a`` [rad], shape (3, 3)."""
-    c, s = jnp.cos(a), jnp.sin(a)
+    s, c = sincos(a)
     return jnp.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
 
 
 def rot_z(a: jax.Array) -> jax.Array:
     """Active rotation about z by ``a`` [rad], shape (3, 3)."""
-    c, s = jnp.cos(a), jnp.sin(a)
+    s, c = sincos(a)
     return jnp.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
@@ -45,10 +49,9 @@ def R_t(eul: jax.Array) -> jax.Array:
     eul : array, shape (3,)
         ``[phi, theta, psi]`` [rad], Euler 1-2-3.
     """
-    phi, th, psi = eul[0], eul[1], eul[2]
-    cf, sf = jnp.cos(phi), jnp.sin(phi)
-    ct, st = jnp.cos(th), jnp.sin(th)
-    cp, sp = jnp.cos(psi), jnp.sin(psi)
+    s, c = sincos(eul)
+    sf, st, sp = s[0], s[1], s[2]
+    cf, ct, cp = c[0], c[1], c[2]
     return jnp.array(
         [
             [ct * cp, -ct * sp, st],
@@ -60,9 +63,8 @@ def R_t(eul: jax.Array) -> jax.Array:
 
 def R_r(eul: jax.Array) -> jax.Array:
     """Euler-rate-to-body-rate matrix of the report, ``Omega_B = R_r @ eul_dot``, shape (3, 3)."""
-    th, psi = eul[1], eul[2]
-    ct, st = jnp.cos(th), jnp.sin(th)
-    cp, sp = jnp.cos(psi), jnp.sin(psi)
+    s, c = sincos(eul)
+    st, sp, ct, cp = s[1], s[2], c[1], c[2]
     return jnp.array([[cp * ct, sp, 0.0], [-sp * ct, cp, 0.0], [st, 0.0, 1.0]])
 
 
@@ -72,9 +74,8 @@ def R_r_inv(eul: jax.Array) -> jax.Array:
     ``R_r = Rz(psi)^T B(theta)`` with ``B = [[c_th, 0, 0], [0, 1, 0], [s_th, 0, 1]]``, hence
     ``R_r^{-1} = B^{-1} Rz(psi)``.
     """
-    th, psi = eul[1], eul[2]
-    ct, st = jnp.cos(th), jnp.sin(th)
-    cp, sp = jnp.cos(psi), jnp.sin(psi)
+    s, c = sincos(eul)
+    st, sp, ct, cp = s[1], s[2], c[1], c[2]
     return jnp.array([[cp / ct, -sp / ct, 0.0], [sp, cp, 0.0], [-st * cp / ct, st * sp / ct, 1.0]])
 
 
@@ -93,7 +94,8 @@ def body_rates(eul: jax.Array, eul_dot: jax.Array) -> jax.Array:
 
 def tilt_angle(eul: jax.Array) -> jax.Array:
     """Angle between body z and inertial z [rad]: ``acos(cos(phi) cos(theta))``."""
-    return jnp.arccos(jnp.clip(jnp.cos(eul[0]) * jnp.cos(eul[1]), -1.0, 1.0))
+    c = sincos(eul)[1]
+    return jnp.arccos(jnp.clip(c[0] * c[1], -1.0, 1.0))
 
 
 def euler_from_matrix(R: jax.Array) -> jax.Array:
@@ -126,10 +128,10 @@ def quat_mul(a: jax.Array, b: jax.Array) -> jax.Array:
 
 def quat_from_euler(eul: jax.Array) -> jax.Array:
     """Unit quaternion of ``R_t(eul)``: ``q = q_x(phi) q_y(theta) q_z(psi)``."""
-    h = 0.5 * eul
-    qx = jnp.array([jnp.cos(h[0]), jnp.sin(h[0]), 0.0, 0.0])
-    qy = jnp.array([jnp.cos(h[1]), 0.0, jnp.sin(h[1]), 0.0])
-    qz = jnp.array([jnp.cos(h[2]), 0.0, 0.0, jnp.sin(h[2])])
+    s, c = sincos(0.5 * eul)
+    qx = jnp.array([c[0], s[0], 0.0, 0.0])
+    qy = jnp.array([c[1], 0.0, s[1], 0.0])
+    qz = jnp.array([c[2], 0.0, 0.0, s[2]])
     return quat_mul(quat_mul(qx, qy), qz)
 
 

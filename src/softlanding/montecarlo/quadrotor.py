@@ -40,6 +40,7 @@ import jax
 import jax.numpy as jnp
 
 from softlanding.core.errors import InputError
+from softlanding.core.lanes import vmap_minor
 from softlanding.montecarlo.adapter import Adapter, Outcome, Parameter
 from softlanding.quadrotor import vehicle as qv
 from softlanding.quadrotor.app import QuadrotorConfig, build_from_config, check_config
@@ -200,7 +201,7 @@ def build(cfg: QuadrotorConfig, variants: tuple[str, ...] = VARIANTS):
                 res[f"{v}_{name}"] = o[name]
         return res
 
-    return jax.vmap(one)
+    return vmap_minor(one)
 
 
 ADAPTER = Adapter(

@@ -25,6 +25,7 @@ import jax.numpy as jnp
 
 from softlanding.core.rotations import R_r
 from softlanding.core.smalllinalg import mm, mv, spd_solve
+from softlanding.core.trig import sincos
 from softlanding.quadrotor.plant import euler_accel
 
 
@@ -81,8 +82,9 @@ def predict(
 
 
 def wrap_angle(a: jax.Array) -> jax.Array:
-    """Wrap angles to (-pi, pi]."""
-    return jnp.arctan2(jnp.sin(a), jnp.cos(a))
+    """Wrap angles [rad] to (-pi, pi]: ``atan2(sin a, cos a)``."""
+    s, c = sincos(a)
+    return jnp.arctan2(s, c)
 
 
 def update(

@@ -28,6 +28,7 @@ import jax.numpy as jnp
 
 from softlanding.core.rotations import R_r, R_r_dot, R_r_inv, R_t
 from softlanding.core.smalllinalg import mv
+from softlanding.core.trig import sin
 
 POS, VEL, ATT, RATE = slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12)
 NX = 12
@@ -99,7 +100,7 @@ def flapping_moment(
     positive roll moment (thrust tilts towards ``-y``). Yaw moment is zero.
     """
     xi = flapping_angles(vel_air, eul_rate, c1, c2)
-    m = thrust_total * h * jnp.sin(xi) + k_beta * xi  # [M_pitch, M_roll]
+    m = thrust_total * h * sin(xi) + k_beta * xi  # [M_pitch, M_roll]
     return jnp.array([m[1], -m[0], 0.0])
 
 
