@@ -149,3 +149,31 @@ def test_config_file_and_unknown_key_in_file(tmp_path):
     res = runner.invoke(app, ["lunar", "--config", str(cfg), "--out", str(tmp_path / "b")])
     assert res.exit_code == 2 and "vehicle.mas_kg" in (res.stderr or res.output)
     assert not (tmp_path / "b").exists()
+
+
+def test_out_refuses_foreign_folders_and_keeps_them(tmp_path, monkeypatch):
+    """--out never deletes what is not a run folder: the cwd, a parent, a data folder, a file."""
+    data = tmp_path / "mydata"
+    data.mkdir()
+    (data / "thesis.txt").write_text("precious")
+    (tmp_path / "file.txt").write_text("x")
+    monkeypatch.chdir(data)
+    for out in (".", "..", str(data), str(tmp_path / "file.txt"), str(tmp_path / "file.txt/x")):
+        res = runner.invoke(app, ["lunar", "--out", out, "--set", "guidance.timing_repeats=1"])
+        assert res.exit_code == 2, (out, res.output)
+        err = (res.stderr or res.output).strip()
+        assert err.startswith("error: --out:") and len(err.splitlines()) == 1, err
+    assert (data / "thesis.txt").read_text() == "precious"
+    assert sorted(p.name for p in data.iterdir()) == ["thesis.txt"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file.txt", "mydata"]
+
+
+def test_unreadable_config_is_one_line_exit_2(tmp_path):
+    binary = tmp_path / "bin.toml"
+    binary.write_bytes(b"\xff\xfe\x00")
+    for cfg, words in ((binary, "not UTF-8"), (tmp_path, "is a directory")):
+        res = runner.invoke(app, ["lunar", "--config", str(cfg), "--out", str(tmp_path / "o")])
+        assert res.exit_code == 2, res.output
+        err = (res.stderr or res.output).strip()
+        assert err.startswith("error: --config:") and words in err, err
+    assert not (tmp_path / "o").exists()

@@ -61,6 +61,16 @@ def test_toy_campaign_and_replay(tmp_path: Path):
         (["rover"], "VEHICLE: must be one of"),
         (["toy", "--scheduler", "localhost"], "--scheduler"),
         (["toy", "--config", "missing.toml"], "--config: file not found"),
+        (["toy", "--chunk-size", "5000"], "chunk_size: input should be less than or equal to 4096"),
+        # the campaign flies the closed loop: its nominal config is checked as one
+        (
+            ["lunar", "--runs", "3", "--set", "nominal.guidance.flight_time_s=1"],
+            "nominal.guidance.hold_time_s",
+        ),
+        (
+            ["lunar", "--runs", "3", "--set", "nominal.guidance.rate_hz=0.001"],
+            "nominal.guidance.flight_time_s: closed loop needs",
+        ),
     ],
 )
 def test_bad_input_exit_2_nothing_written(tmp_path: Path, args, words):
@@ -69,6 +79,16 @@ def test_bad_input_exit_2_nothing_written(tmp_path: Path, args, words):
     assert res.exit_code == 2, res.output
     assert words in res.output
     assert list(tmp_path.iterdir()) == []
+
+
+def test_out_that_is_not_a_run_folder_is_refused(tmp_path: Path):
+    data = tmp_path / "data"
+    data.mkdir()
+    (data / "keep.txt").write_text("x")
+    res = cli("toy", "--runs", "3", "--out", str(data))
+    assert res.exit_code == 2 and "error: --out:" in res.output, res.output
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["data"]
+    assert (data / "keep.txt").read_text() == "x"
 
 
 def test_console_script_help():

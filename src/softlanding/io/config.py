@@ -107,12 +107,20 @@ def load_config(model: type[M], path: Path | str | None = None, sets: list[str] 
     raw: dict[str, Any] = {}
     if path is not None:
         p = Path(path)
+        if p.is_dir():
+            raise InputError("--config", "is a directory; give a TOML file", got=str(p))
         if not p.is_file():
             raise InputError("--config", "file not found", got=str(p))
         try:
-            raw = tomllib.loads(p.read_text())
+            raw = tomllib.loads(p.read_text(encoding="utf-8"))
         except tomllib.TOMLDecodeError as exc:
             raise InputError("--config", f"not valid TOML: {exc}", got=str(p)) from None
+        except UnicodeDecodeError:
+            raise InputError(
+                "--config", "not UTF-8 text (TOML files are UTF-8)", got=str(p)
+            ) from None
+        except OSError as exc:
+            raise InputError("--config", f"cannot be read: {exc.strerror}", got=str(p)) from None
     for item in sets or []:
         keys, value = parse_set(item)
         _merge(raw, keys, value, item.partition("=")[0])

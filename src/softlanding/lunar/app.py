@@ -23,7 +23,7 @@ from pydantic import Field, model_validator
 
 from softlanding.core.errors import InputError
 from softlanding.io.config import StrictModel
-from softlanding.io.run_folder import RunFolder, write_json
+from softlanding.io.run_folder import RunFolder, check_out_dir, write_json
 from softlanding.lunar.closed_loop import (
     ClosedLoopSettings,
     LandingStatus,
@@ -251,9 +251,11 @@ def run_lunar(cfg: LunarConfig, out: Path | str, echo: Callable[[str], Any] = pr
     Raises
     ------
     InputError
-        Bad or infeasible input; nothing is written.
+        Bad or infeasible input, or ``out`` is not a place for a run folder
+        (:func:`~softlanding.io.run_folder.check_out_dir`); nothing is written.
     """
     check_config(cfg)
+    check_out_dir(out)
     g, veh, tg = cfg.guidance, cfg.vehicle, cfg.target
     params = make_params(veh.isp_s, g.gravity)
     x0 = np.array([*cfg.initial.position_m, *cfg.initial.velocity_mps, veh.mass_kg])

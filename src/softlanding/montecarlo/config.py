@@ -82,7 +82,7 @@ def campaign_model(adapter: Adapter) -> type[StrictModel]:
         __base__=StrictModel,
         seed=(int, Field(0, ge=0, lt=2**32)),
         runs=(int, Field(100, ge=1)),
-        chunk_size=(int, Field(64, ge=1)),
+        chunk_size=(int, Field(64, ge=1, le=4096)),
         devices=(int, Field(0, ge=0)),
         nominal=(adapter.config_model, adapter.config_model()),
         dispersions=(dispersions, dispersions()),

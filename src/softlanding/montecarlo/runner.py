@@ -545,15 +545,14 @@ def run_campaign(
     Raises
     ------
     InputError
-        Unreachable scheduler, or ``out.chunks/`` belongs to another campaign; raised before
+        ``out`` is not a place for a run folder (:func:`~softlanding.io.run_folder.check_out_dir`),
+        unreachable scheduler, or ``out.chunks/`` belongs to another campaign; raised before
         anything is written.
     """
-    from softlanding.io.run_folder import RunFolder, write_json
+    from softlanding.io.run_folder import RunFolder, check_out_dir, write_json
     from softlanding.montecarlo.stats import add_success_columns, summarize, summary_markdown
 
-    out = Path(out).resolve()
-    if out.exists() and not out.is_dir():
-        raise InputError("--out", "exists and is not a directory", got=str(out))
+    out = check_out_dir(out)
     store = ChunkStore(c, ChunkStore.for_out(out))
     store.check()
     client = connect(scheduler) if scheduler else None

@@ -19,7 +19,7 @@ from pydantic import Field
 
 from softlanding.core.errors import InputError
 from softlanding.io.config import StrictModel
-from softlanding.io.run_folder import RunFolder, write_json
+from softlanding.io.run_folder import RunFolder, check_out_dir, write_json
 from softlanding.quadrotor import vehicle as veh
 from softlanding.quadrotor.closed_loop import STATUS, SimParams, SimSettings, outcomes, simulate
 from softlanding.quadrotor.scenarios import build_case
@@ -122,7 +122,7 @@ class AdaptationSection(StrictModel):
 class QuadrotorConfig(StrictModel):
     """Whole quadrotor configuration; defaults = nominal case (docs/quadrotor.md lists keys)."""
 
-    seed: int = Field(0, ge=0)
+    seed: int = Field(0, ge=0, lt=2**32, description="PRNG seed, [0, 2**32)")
     simulation: SimulationSection = SimulationSection()
     vehicle: VehicleSection = VehicleSection()
     model: ModelSection = ModelSection()
@@ -408,6 +408,7 @@ def run_quadrotor(
     if controller not in ("adaptive", "di", "pid"):
         raise InputError("--controller", "must be one of 'adaptive', 'di', 'pid'", got=controller)
     check_config(cfg)
+    check_out_dir(out)
     import matplotlib
 
     matplotlib.use("Agg")
