@@ -237,19 +237,21 @@ def main() -> None:
     lines += [
         "",
         "Reading: `import softlanding` makes XLA CPU compile every `lax.scan`/`while` loop into "
-        "one function (docs/performance.md), so a jitted single run no longer pays a dispatch "
-        "per kernel and per step, and batching has almost no fixed cost left to remove. "
+        "one function (docs/performance.md), so a jitted single run pays no dispatch per "
+        "kernel and per step, and batching has almost no fixed cost left to remove. "
         f"Per lane: {per_lane}. The batched path gains the concurrency of the host devices "
-        "(devices column, at most the core count) and little beyond it: the per-run work "
-        "(51 warm-started G-MPSP solves per lunar landing; 20 000 steps of plant, EKF, three "
-        "RBF networks and both loops per quadrotor landing) is arithmetic on vectors of 3 to "
-        "16 elements. Much of it does not vectorise across the batch in either layout: XLA "
-        "CPU accumulates reductions (the small matrix products of the EKF and the networks) "
-        "one element at a time and calls scalar sin/cos, and putting the batch on the minor "
-        "axis (`softlanding.core.lanes.vmap_minor`) did not make these chunks faster "
-        "(docs/performance.md). The 10x target is out of reach on 2 cores; it needs more "
-        "cores (Dask workers) or an accelerator. The machine is shared, so the loop sample "
-        "and the batched campaign may not see the same load.",
+        "(devices column, at most the core count) and, per device, what vectorising across "
+        "the lanes adds to a single run, which already runs its 3- to 16-element vectors and "
+        "small matrices with SIMD instructions. For the quadrotor that gain is about 2x: the "
+        "chunks put the batch on the minor axis (`softlanding.core.lanes.vmap_minor`) and its "
+        "sines and cosines are polynomials (`softlanding.core.trig`) instead of C-library "
+        "calls (docs/performance.md, items 5, 6 and 8). The lunar chunks gain little: the "
+        "51 warm-started G-MPSP solves per landing are already vectorised along their 40 "
+        "intervals, and the lanes' iteration counts differ (a batched solve iterates until "
+        "its slowest lane has converged). The 10x target is not met on 2 cores; the rate line "
+        "above says how far the quadrotor is from it. More cores (Dask workers) or an "
+        "accelerator scale the batched path further. The machine is shared, so the loop "
+        "sample and the batched campaign may not see the same load.",
     ]
     body = "\n".join(lines)
     print(body)

@@ -104,6 +104,7 @@ def test_unconverged_is_not_reported_as_a_solution(tmp_path):
     assert s["converged"] is False and s["status"] == "max_iterations"
     assert s["fuel_used_kg"] is None
     assert not (out / "trajectory.csv").exists()
+    assert not (out / "figures").exists()  # no figures of an unconverged answer
 
 
 @pytest.mark.parametrize(

@@ -96,3 +96,21 @@ def test_console_script_help():
     res = subprocess.run([str(exe), "montecarlo", "--help"], capture_output=True, text=True)
     assert res.returncode == 0
     assert "--scheduler" in res.stdout and "--runs" in res.stdout
+
+
+@pytest.mark.parametrize(
+    ("args", "words"),
+    [
+        (["montecarlo", "lunar", "--runs", "abc"], "Invalid value for '--runs'"),
+        (["lunar", "--bogus"], "No such option: --bogus"),
+        (["montecarlo"], "Missing argument"),
+        (["quadrotor", "--compare=yes"], "does not take a value"),
+    ],
+)
+def test_console_script_usage_errors_are_one_line_exit_2(args, words):
+    exe = Path(sys.executable).parent / "softlanding"
+    res = subprocess.run([str(exe), *args], capture_output=True, text=True)
+    assert res.returncode == 2, res.stderr
+    err = res.stderr.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("error: ") and words in err, err
+    assert "Traceback" not in res.stderr and res.stdout == ""

@@ -190,8 +190,27 @@ def montecarlo(
 
 
 def main() -> None:
-    """Console-script entry point."""
-    app()
+    """Console-script entry point. Usage errors (unknown option, bad option value, missing
+    argument) are one line on stderr, ``error: ...``, exit code 2, like bad config input."""
+    import sys
+
+    # Typer raises its own (vendored) click exceptions; find them from its public BadParameter
+    usage_error = next(c for c in typer.BadParameter.__mro__ if c.__name__ == "UsageError")
+    no_args = getattr(sys.modules[typer.BadParameter.__module__], "NoArgsIsHelpError", ())
+    try:
+        code = app(standalone_mode=False)
+    except no_args as err:  # bare `softlanding`: the help, as before
+        typer.echo(err.ctx.get_help() if err.ctx else str(err))
+        sys.exit(0)
+    except usage_error as err:
+        where = f" (see {err.ctx.command_path} --help)" if err.ctx else ""
+        message = " ".join(err.format_message().split())
+        typer.echo(f"error: {message}{where}", err=True)
+        sys.exit(2)
+    except typer.Abort:
+        typer.echo("aborted", err=True)
+        sys.exit(130)
+    sys.exit(code if isinstance(code, int) else 0)
 
 
 if __name__ == "__main__":

@@ -16,9 +16,10 @@ def test_success_replaces_an_earlier_run_folder(tmp_path: Path):
     assert (out / MARKER).is_file()
     with RunFolder(out) as tmp:
         (tmp / "summary.json").write_text("{}")
+        (tmp / "figures" / "a.png").write_bytes(b"png")
     assert (out / "summary.json").exists()
     assert not (out / "old.txt").exists()
-    assert (out / "figures").is_dir()
+    assert (out / "figures" / "a.png").is_file()
     assert [p.name for p in tmp_path.iterdir()] == ["run"]
 
 
@@ -28,6 +29,7 @@ def test_empty_directory_is_used(tmp_path: Path):
     with RunFolder(out) as tmp:
         (tmp / "summary.json").write_text("{}")
     assert (out / "summary.json").exists()
+    assert not (out / "figures").exists()  # nothing drawn, no empty figures folder
 
 
 def test_foreign_paths_are_refused_untouched(tmp_path: Path, monkeypatch):

@@ -4,8 +4,8 @@ Why
 ---
 XLA CPU evaluates ``jnp.sin``/``jnp.cos`` of float64 arrays by calling the C library once per
 element. A call inside a fused loop stops LLVM from vectorising that loop, and each call costs
-about 8-16 ns. In a batch of quadrotor landings (``jax.vmap`` over 64 lanes) these calls were
-about 40 % of the run time (``perf`` profile, docs/performance.md, "Transcendental functions").
+about 8-16 ns. In a batch of 256 quadrotor landings these calls were about 40 % of the run
+time (``perf`` profile, docs/performance.md, item 8, "Transcendental library calls").
 The functions here compute both values from one argument reduction and two short polynomials,
 i.e. plain multiply-adds and selects that vectorise like any other elementwise arithmetic.
 

@@ -105,6 +105,9 @@ class RunFolder:
         if exc_type is not None:
             shutil.rmtree(self.tmp, ignore_errors=True)
             return
+        figures = self.tmp / "figures"
+        if figures.is_dir() and not any(figures.iterdir()):
+            figures.rmdir()  # a run that drew nothing has no figures folder
         old = None
         if self.out_dir.exists():
             old = self.out_dir.with_name(f".{self.out_dir.name}.old")

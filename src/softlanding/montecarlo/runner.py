@@ -520,8 +520,8 @@ def run_chunks(
         bar.close()
     total = time.perf_counter() - t0
     return {
-        "chunks_computed": float(len(pending)),
-        "chunks_reused": float(len(done)),
+        "chunks_computed": len(pending),
+        "chunks_reused": len(done),
         "wall_s": total,
         "first_chunk_s": first if first is not None else 0.0,
     }
