@@ -17,6 +17,9 @@ class Vehicle(StrictModel):
 class Cfg(StrictModel):
     vehicle: Vehicle = Vehicle()
     mode: str = "central"
+    steps: int = 10
+    closed_loop: bool = False
+    horizon_s: float | None = None
 
 
 def test_defaults_and_overrides(tmp_path: Path):
@@ -43,6 +46,13 @@ def test_frozen():
         (["vehicle.colour=3"], "vehicle.colour", "unknown key"),
         (["nonsense"], "--set", "KEY=VALUE"),
         (["vehicle.mass_kg=3", "vehicle.mass_kg.x=3"], "vehicle.mass_kg.x", "not a section"),
+        # no silent lax conversions
+        (["vehicle.mass_kg=true"], "vehicle.mass_kg", "must be a number, not true/false"),
+        (['steps="20"'], "steps", "must be a number, not a string"),
+        (["closed_loop=1"], "closed_loop", "must be true or false"),
+        (['closed_loop="yes"'], "closed_loop", "must be true or false"),
+        (["vehicle.position_m=[0, true, 1]"], "vehicle.position_m", "list of numbers"),
+        (['horizon_s="3"'], "horizon_s", "must be a number"),
     ],
 )
 def test_errors_name_the_field(sets, field, words):
@@ -51,6 +61,14 @@ def test_errors_name_the_field(sets, field, words):
     assert info.value.field == field
     assert words in str(info.value)
     assert "\n" not in str(info.value)
+
+
+def test_numbers_and_none_still_validate():
+    cfg = load_config(
+        Cfg, None, ["steps=20", "closed_loop=true", "horizon_s=3", "vehicle.mass_kg=7"]
+    )
+    assert (cfg.steps, cfg.closed_loop, cfg.horizon_s, cfg.vehicle.mass_kg) == (20, True, 3.0, 7.0)
+    assert load_config(Cfg).horizon_s is None
 
 
 def test_missing_file(tmp_path: Path):

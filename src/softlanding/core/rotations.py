@@ -12,7 +12,9 @@ Conventions (z up, body x forward, y left):
 
 Everything here is traceable by JAX (``jit``/``vmap``/``grad``). Sines and cosines come from
 :func:`softlanding.core.trig.sincos` (vectorisable by XLA CPU, within 2 ulp of the C library),
-one call on the whole angle vector per matrix, so that XLA merges the repeats of one step.
+one call on the whole angle vector per matrix. (XLA does not merge the calls of different
+matrices on the same angles: each is isolated by optimization barriers; passing one
+``sincos`` result to all of them would save an estimated 5 % of a quadrotor step.)
 """
 
 from __future__ import annotations

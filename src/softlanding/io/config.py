@@ -15,19 +15,63 @@ from __future__ import annotations
 import math
 import tomllib
 from pathlib import Path
-from typing import Any, TypeVar
+from types import UnionType
+from typing import Annotated, Any, TypeVar, Union, get_args, get_origin
 
-from pydantic import BaseModel, ConfigDict, ValidationError
+from pydantic import BaseModel, ConfigDict, ValidationError, ValidationInfo, field_validator
 
 from softlanding.core.errors import InputError
 
 M = TypeVar("M", bound=BaseModel)
 
 
+def _kind(tp: Any) -> str | None:
+    """``"number"``, ``"bool"``, ``"numbers"`` (a tuple/list of numbers) or None for a type."""
+    origin = get_origin(tp)
+    if origin is Annotated:
+        return _kind(get_args(tp)[0])
+    if tp is bool:
+        return "bool"
+    if tp in (int, float):
+        return "number"
+    if origin in (Union, UnionType):
+        kinds = {_kind(a) for a in get_args(tp) if a is not type(None)}
+        return kinds.pop() if len(kinds) == 1 else None
+    if origin in (tuple, list):
+        args = [a for a in get_args(tp) if a is not Ellipsis]
+        if args and all(_kind(a) == "number" for a in args):
+            return "numbers"
+    return None
+
+
+def _type_error(kind: str, value: Any) -> str | None:
+    """Why ``value`` does not fit a field of ``kind`` (pydantic's lax mode would convert it)."""
+    if kind == "number" and isinstance(value, bool | str):
+        return f"must be a number, not {'true/false' if isinstance(value, bool) else 'a string'}"
+    if kind == "bool" and not isinstance(value, bool):
+        return "must be true or false"
+    if kind == "numbers" and isinstance(value, list | tuple):
+        for v in value:
+            if isinstance(v, bool | str):
+                return "must be a list of numbers"
+    return None
+
+
 class StrictModel(BaseModel):
-    """Base for every config section: immutable, no unknown keys, finite floats only."""
+    """Base for every config section: immutable, no unknown keys, finite floats only, and no
+    silent conversions (``true`` is not the number 1, ``"20"`` is not 20, ``1`` is not true)."""
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+    @field_validator("*", mode="before")
+    @classmethod
+    def _no_lax_conversion(cls, value: Any, info: ValidationInfo) -> Any:
+        field = cls.model_fields.get(info.field_name or "")
+        kind = _kind(field.annotation) if field is not None else None
+        problem = _type_error(kind, value) if kind else None
+        if problem:
+            raise ValueError(problem)
+        return value
 
 
 def parse_value(text: str) -> Any:
