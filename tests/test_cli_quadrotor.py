@@ -61,6 +61,7 @@ def test_spiral_compare_writes_table_and_figure(tmp_path):
         (["--set", "initial.attitude_deg=[-90, 0, 0]"], "initial.attitude_deg[0]"),
         (["--set", "vehicle.inertia_kgm2=[0.08, -0.08, 0.1]"], "vehicle.inertia_kgm2"),
         (["--set", "sensors.gps_rate_hz=300"], "sensors.gps_rate_hz"),
+        (["--set", "simulation.record_rate_hz=3"], "simulation.record_rate_hz"),
         (["--scenario", "hover"], "--scenario"),
         (["--controller", "lqr"], "--controller"),
     ],

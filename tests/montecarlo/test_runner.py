@@ -57,6 +57,7 @@ def test_replay_reproduces_row_k(tmp_path):
     c, _, df = run(tmp_path, "r", "chunk_size=8")
     for k in (0, 13, 36):
         row = replay(c, k)
+        assert set(row) == set(df.columns)  # the whole row, success flag included
         for col, value in row.items():
             assert df[col].iloc[k] == value, col
     with pytest.raises(InputError, match="--replay"):

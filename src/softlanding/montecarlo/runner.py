@@ -310,11 +310,17 @@ def compute_chunk(c: Campaign, i: int) -> dict[str, np.ndarray]:
 
 
 def replay(c: Campaign, k: int) -> dict[str, Any]:
-    """Re-run run ``k`` alone; returns its row (same values, bit for bit, as in the table)."""
+    """Re-run run ``k`` alone; returns its row of ``runs.parquet`` (the same values, bit for bit,
+    the ``success`` columns included)."""
+    import pandas as pd
+
+    from softlanding.montecarlo.stats import add_success_columns
+
     if not 0 <= k < c.runs:
         raise InputError("--replay", f"must be a run index in [0, {c.runs - 1}]", got=k)
     cols = evaluate_indices(c, np.array([k]))
-    return {name: v[0].item() for name, v in cols.items()}
+    df = add_success_columns(c.adapter, pd.DataFrame(cols), criteria_of(c.adapter, c.cfg))
+    return {name: df[name].iloc[0].item() for name in df.columns}
 
 
 @functools.lru_cache(maxsize=8)

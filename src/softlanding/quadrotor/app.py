@@ -178,11 +178,12 @@ def check_config(cfg: QuadrotorConfig) -> None:
                 raise InputError(
                     f"sensors.{key}", f"must divide simulation.rate_hz ({rate:g})", got=r
                 )
-    if cfg.simulation.record_rate_hz > rate:
+    rec = cfg.simulation.record_rate_hz
+    if rec > rate or abs(rate / rec - round(rate / rec)) > 1e-9:
         raise InputError(
             "simulation.record_rate_hz",
-            f"must be <= simulation.rate_hz ({rate:g})",
-            got=cfg.simulation.record_rate_hz,
+            f"must divide simulation.rate_hz ({rate:g}): the history keeps every k-th step",
+            got=rec,
         )
 
 
