@@ -73,6 +73,10 @@ def test_dispersed_runs_match_the_closed_loop_and_replay():
             np.testing.assert_allclose(rows[name][k], getattr(ref, name), rtol=1e-9, atol=1e-9)
         assert rows["status"][k] == ref.status
     row = replay(c, 3)
+    assert isinstance(row.pop("success"), bool)  # the table's success flag comes along
+    for name in c.adapter.variants:
+        assert isinstance(row.pop(f"success_{name}"), bool)
+    assert set(row) == set(rows)
     for name, value in row.items():
         assert rows[name][3] == value, name
     # chunk size 1 gives the same table, bit for bit

@@ -75,5 +75,9 @@ def test_dispersed_landings_both_controllers_and_replay():
     ):
         np.testing.assert_allclose(rows[f"adaptive_{name}"][k], ref[name], rtol=1e-7, atol=1e-9)
     row = replay(c, 3)
+    assert isinstance(row.pop("success"), bool)  # the table's success flag comes along
+    for name in c.adapter.variants:
+        assert isinstance(row.pop(f"success_{name}"), bool)
+    assert set(row) == set(rows)
     for name, value in row.items():
         assert rows[name][3] == value, name
