@@ -13,6 +13,9 @@ function, compiled once). The loop is timed on ``--loop-sample`` runs and extrap
 full count (said so in the table). Compile time is reported apart from run time. The batched
 campaign shards each chunk over ``--devices`` host CPU devices (default: all; see
 docs/montecarlo.md, "Devices"); the one-by-one loop runs on one device (chunk size 1).
+For the adaptive quadrotor it also reports the floating-point work of one landing (XLA cost
+analysis) and the rate each path reaches, next to an arithmetic ceiling measured in the same
+run (``arithmetic_ceiling``: a degree-16 polynomial over 4096 lanes).
 
     python benchmarks/bench_montecarlo.py                       # 1000 + 1000, writes the doc
     python benchmarks/bench_montecarlo.py --quad-runs 128       # fewer quadrotor runs

@@ -23,6 +23,16 @@ def test_success_replaces_an_earlier_run_folder(tmp_path: Path):
     assert [p.name for p in tmp_path.iterdir()] == ["run"]
 
 
+def test_run_folder_follows_the_umask(tmp_path: Path):
+    mask = os.umask(0o022)
+    try:
+        with RunFolder(tmp_path / "run"):
+            pass
+    finally:
+        os.umask(mask)
+    assert (tmp_path / "run").stat().st_mode & 0o777 == 0o755
+
+
 def test_empty_directory_is_used(tmp_path: Path):
     out = tmp_path / "empty"
     out.mkdir()
@@ -55,8 +65,8 @@ def test_foreign_paths_are_refused_untouched(tmp_path: Path, monkeypatch):
         assert err.value.field == "--out"
         assert (words if words != "not empty" else "folder path") in str(err.value), path
         assert "\n" not in str(err.value)
-        with pytest.raises(InputError):
-            RunFolder(path)
+        with pytest.raises(InputError), RunFolder(path):
+            pass
     assert (data / "thesis.txt").read_text() == "precious"
     assert a_file.read_text() == "x"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file.txt", "mydata", "work"]

@@ -46,6 +46,8 @@ def _kind(tp: Any) -> str | None:
 
 def _type_error(kind: str, value: Any) -> str | None:
     """Why ``value`` does not fit a field of ``kind`` (pydantic's lax mode would convert it)."""
+    if value is None:  # optional fields: pydantic itself decides
+        return None
     if kind == "number" and isinstance(value, bool | str):
         return f"must be a number, not {'true/false' if isinstance(value, bool) else 'a string'}"
     if kind == "bool" and not isinstance(value, bool):

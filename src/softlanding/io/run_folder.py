@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import os
+import secrets
 import shutil
 import tempfile
 from pathlib import Path
@@ -78,19 +79,25 @@ def check_out_dir(out_dir: Path | str, field: str = "--out") -> Path:
 class RunFolder:
     """Context manager that builds a run folder in a temporary sibling, then swaps it in.
 
-    ``out_dir`` is checked with :func:`check_out_dir` on construction (call that earlier, before
+    ``out_dir`` is checked with :func:`check_out_dir` on entry (call that earlier too, before
     long work, to fail fast).
     """
 
     def __init__(self, out_dir: Path | str) -> None:
-        self.out_dir = check_out_dir(out_dir)
+        self.out_dir = Path(out_dir).expanduser().resolve()
         self.tmp: Path | None = None
 
     def __enter__(self) -> Path:
         check_out_dir(self.out_dir)
         self.out_dir.parent.mkdir(parents=True, exist_ok=True)
-        self.tmp = Path(tempfile.mkdtemp(prefix=f".{self.out_dir.name}.", dir=self.out_dir.parent))
-        self.tmp.chmod(0o777 & ~_umask())
+        while True:  # like mkdtemp, but created with the umask's permissions (mkdtemp: 0o700)
+            tmp = self.out_dir.with_name(f".{self.out_dir.name}.{secrets.token_hex(4)}")
+            try:
+                tmp.mkdir()
+                break
+            except FileExistsError:
+                continue
+        self.tmp = tmp
         (self.tmp / "figures").mkdir()
         (self.tmp / MARKER).write_text('{"softlanding": "run folder"}\n')
         return self.tmp
@@ -116,12 +123,6 @@ class RunFolder:
         self.tmp.rename(self.out_dir)
         if old is not None:
             shutil.rmtree(old, ignore_errors=True)
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
 
 
 def to_jsonable(obj: Any) -> Any:

@@ -114,8 +114,11 @@ class LunarConfig(StrictModel):
 # ----------------------------------------------------------------------------- checks
 
 
-def check_config(cfg: LunarConfig) -> None:
-    """Cross-field checks that need no solve; raises :class:`InputError`."""
+def check_config(cfg: LunarConfig, closed_loop: bool = False) -> None:
+    """Cross-field checks that need no solve; raises :class:`InputError`.
+
+    ``closed_loop=True`` checks the config as a closed-loop run whatever
+    ``guidance.closed_loop`` says (Monte Carlo campaigns always fly the closed loop)."""
     v, g, tg = cfg.vehicle, cfg.guidance, cfg.target
     if v.dry_mass_kg >= v.mass_kg:
         raise InputError("vehicle.dry_mass_kg", "must be < vehicle.mass_kg", got=v.dry_mass_kg)
@@ -127,7 +130,7 @@ def check_config(cfg: LunarConfig) -> None:
             f"({tg.site_m[2] + tg.cutoff_altitude_m:g} m)",
             got=cfg.initial.position_m,
         )
-    closed = g.closed_loop or cfg.retarget.enabled
+    closed = closed_loop or g.closed_loop or cfg.retarget.enabled
     if closed:
         period = 1.0 / g.rate_hz
         if g.hold_time_s >= g.flight_time_s:

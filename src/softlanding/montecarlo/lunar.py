@@ -139,12 +139,8 @@ STATUS_NAMES = {int(s): s.name.lower() for s in LandingStatus}
 
 def settings_of(cfg: LunarConfig):
     """Closed-loop settings of the nominal config (truth thrust limited to the engine's)."""
-    # campaigns always fly the closed loop: check the nominal config as a closed-loop run
-    closed = cfg.model_copy(
-        update={"guidance": cfg.guidance.model_copy(update={"closed_loop": True})}
-    )
     try:
-        check_config(closed)
+        check_config(cfg, closed_loop=True)  # campaigns always fly the closed loop
     except InputError as err:
         raise InputError(f"nominal.{err.field}", err.message) from None
     return dataclasses.replace(closed_loop_settings(cfg), max_thrust_N=cfg.vehicle.max_thrust_N)
