@@ -63,12 +63,16 @@ def _flops(fn, *args) -> float:
     return float(ca.get("flops", 0.0)) + float(ca.get("transcendentals", 0.0))
 
 
-def quadrotor_flops_per_run(nominal) -> float:
-    """Floating-point operations of one 20 s adaptive landing (XLA cost analysis).
+def quadrotor_flops_per_run(nominal, sim_time_s: np.ndarray) -> float:
+    """Floating-point operations of one adaptive landing, averaged over the campaign's runs
+    (XLA cost analysis).
 
     XLA counts a loop body once, so this counts one control step (sensors, controller, RK4,
-    events, metrics) plus one step's share of a noise block, times the number of steps.
-    Library calls (``atan2``) count as one operation each.
+    events, metrics, as the campaign flies it) plus one step's share of a noise block, times
+    the steps a run flies: up to the end of the noise block of its touchdown (``sim_time_s``
+    from the table; the time loop stops there). Library calls (``atan2``) count as one
+    operation each. Under ``vmap`` a chunk runs until its last lane has landed; the steps its
+    other lanes compute meanwhile (and discard) are not counted.
     """
     import jax.numpy as jnp
 
@@ -78,7 +82,9 @@ def quadrotor_flops_per_run(nominal) -> float:
     p, st = _case(nominal)
     step = _flops(lambda c, n: cl._step_active(c, n, p, st)[0], cl.initial_carry(p), jnp.zeros(18))
     noise = _flops(lambda k: cl._noise_block(k, 0, cl.NOISE_BLOCK), jax.random.key(0))
-    return (step + noise / cl.NOISE_BLOCK) * st.n_steps
+    blk = cl.NOISE_BLOCK
+    flown = np.minimum(np.ceil(np.round(sim_time_s / float(p.ctrl.dt)) / blk) * blk, st.n_steps)
+    return (step + noise / blk) * float(np.mean(flown))
 
 
 def arithmetic_ceiling() -> float:
@@ -130,7 +136,11 @@ def bench(vehicle: str, runs: int, chunk: int, sample: int, sets: list[str]) -> 
     for k in idx:
         jax.block_until_ready(evaluate_indices(one, np.array([k])))
     loop_per_run = (time.perf_counter() - t0) / sample
-    flops = quadrotor_flops_per_run(c.cfg.nominal) if vehicle == QUAD_ADAPTIVE else None
+    flops = (
+        quadrotor_flops_per_run(c.cfg.nominal, df["adaptive_sim_time_s"].to_numpy())
+        if vehicle == QUAD_ADAPTIVE
+        else None
+    )
     return {
         "flops_per_run": flops,
         "runs": runs,
@@ -219,6 +229,14 @@ def main() -> None:
         f"batched vs {r['loop_per_run_s'] * 1e3:.1f} ms one by one"
         for label, _, r in rows
     )
+    gains = [
+        r["loop_per_run_s"] * r["runs"] / (r["batched_s"] * r["devices"])
+        for label, _, r in rows
+        if label.startswith("quadrotor")
+    ]
+    quad_gain = (
+        f"{min(gains):.1f}-{max(gains):.1f}x per device" if gains else "not measured in this run"
+    )
     rate_lines = []
     for label, _, r in rows:
         f = r["flops_per_run"]
@@ -229,7 +247,8 @@ def main() -> None:
         need = 10.0 * one_rate / r["devices"]
         rate_lines.append(
             f"Arithmetic rate, {label}: {f / 1e9:.2f} Gflop per landing (XLA cost analysis of "
-            f"one control step and its share of the noise, times the steps). One by one: "
+            f"one control step and its share of the noise, times the steps a landing flies, "
+            f"mean over the runs; `quadrotor_flops_per_run`). One by one: "
             f"{one_rate / 1e9:.1f} Gflop/s on one device; batched: {dev_rate / 1e9:.1f} Gflop/s "
             f"per device. A 10x speed-up on {r['devices']} devices needs {need / 1e9:.1f} "
             f"Gflop/s per device; the best rate XLA CPU reaches here on ideal vectorised "
@@ -245,10 +264,13 @@ def main() -> None:
         f"Per lane: {per_lane}. The batched path gains the concurrency of the host devices "
         "(devices column, at most the core count) and, per device, what vectorising across "
         "the lanes adds to a single run, which already runs its 3- to 16-element vectors and "
-        "small matrices with SIMD instructions. For the quadrotor that gain is about 2x: the "
-        "chunks put the batch on the minor axis (`softlanding.core.lanes.vmap_minor`) and its "
-        "sines and cosines are polynomials (`softlanding.core.trig`) instead of C-library "
-        "calls (docs/performance.md, items 5, 6 and 8). The lunar chunks gain little: the "
+        f"small matrices with SIMD instructions. For the quadrotor that gain is {quad_gain}: "
+        "the chunks put the batch on the minor axis (`softlanding.core.lanes.vmap_minor`), "
+        "their sines and cosines are polynomials (`softlanding.core.trig`) instead of "
+        "C-library calls, XLA uses 512-bit vectors, and a chunk stops when its last lane has "
+        "landed and skips the diagnostics the table does not report (docs/performance.md, "
+        "items 5, 6 and 8-10; the last item also shortens the one-by-one runs). The lunar "
+        "chunks gain little: the "
         "51 warm-started G-MPSP solves per landing are already vectorised along their 40 "
         "intervals, and the lanes' iteration counts differ (a batched solve iterates until "
         "its slowest lane has converged). The 10x target is not met on 2 cores; the rate line "

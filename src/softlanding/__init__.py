@@ -37,10 +37,31 @@ import sys as _sys
 #    waiting threads cost about as much CPU as a 0.15 ms G-MPSP solve itself (measured:
 #    median 0.37 -> 0.21 ms per packed solve, CPU time per call 0.45 -> 0.23 ms). Multi-device
 #    computations (the Monte Carlo runner's sharded chunks) are not affected.
+# 5. 512-bit vectors (`xla_cpu_prefer_vector_width=512`): XLA CPU asks LLVM for 256-bit vectors
+#    by default, also on AVX-512 machines. With the batch on the minor axis (Monte Carlo
+#    chunks) every elementwise loop runs over the lanes, so wider vectors do twice the work
+#    per instruction: measured on the 2-core AVX-512 machine, the arithmetic ceiling of
+#    benchmarks/bench_montecarlo.py went from 47 to 93 Gflop/s and a 64-lane quadrotor chunk
+#    from 2.17 to 1.89 us per run-step; a single landing was unchanged (5.3-5.5 us per step).
+#    Set only where the CPU reports avx512f, and only for the tested jaxlib releases (an
+#    unknown flag aborts XLA).
 _SMALL_LOOP_BYTES = 10**12
 
 
 _YNN_FLAG_JAXLIB = ((0, 10),)
+_VECTOR_FLAG_JAXLIB = ((0, 10),)
+
+
+def _cpu_has_avx512() -> bool:
+    """True when ``/proc/cpuinfo`` lists ``avx512f`` (False where it cannot be read)."""
+    try:
+        with open("/proc/cpuinfo", encoding="ascii", errors="replace") as f:
+            for line in f:
+                if line.startswith("flags"):
+                    return "avx512f" in line.split()
+    except OSError:
+        pass
+    return False
 
 
 def _jaxlib_version() -> tuple[int, ...]:
@@ -90,6 +111,8 @@ if _TUNE:
     # releases it was tested with (older ones have no YNNPACK fusions to turn off)
     if _jaxlib_version()[:2] in _YNN_FLAG_JAXLIB:
         _add_xla_flag("xla_cpu_experimental_ynn_fusion_type", "")
+    if _jaxlib_version()[:2] in _VECTOR_FLAG_JAXLIB and _cpu_has_avx512():
+        _add_xla_flag("xla_cpu_prefer_vector_width", "512")
 
 import jax  # noqa: E402
 

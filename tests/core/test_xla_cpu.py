@@ -25,6 +25,11 @@ def test_import_sets_the_small_loop_and_ynn_flags():
     tested_jaxlib = softlanding._jaxlib_version()[:2] in softlanding._YNN_FLAG_JAXLIB
     assert ("--xla_cpu_experimental_ynn_fusion_type=" in flags) == tested_jaxlib
     assert "xla_force_host_platform_device_count" not in softlanding.XLA_SETTINGS
+    wide = tested_jaxlib and softlanding._cpu_has_avx512()
+    assert ("--xla_cpu_prefer_vector_width=512" in flags) == wide
+    # a width of the user's own is kept
+    out = _probe({"XLA_FLAGS": "--xla_cpu_prefer_vector_width=128"})
+    assert "prefer_vector_width=128" in out and "prefer_vector_width=512" not in out
 
 
 def test_cpu_dispatch_is_synchronous_unless_opted_out():

@@ -187,3 +187,48 @@ def test_scan_unroll_does_not_change_the_run(monkeypatch):
         outs.append(f(p, jax.random.key(4)))
     assert np.array_equal(np.asarray(outs[0].x_end), np.asarray(outs[1].x_end))
     assert np.array_equal(np.asarray(outs[0].metrics.att_sq), np.asarray(outs[1].metrics.att_sq))
+
+
+@pytest.fixture(scope="module")
+def landing_pair():
+    """A landing that touches down well before its horizon, flown with and without a history
+    (fixed-length scan vs the loop that stops after the block of the touchdown)."""
+    p, s = build_case(scenario="landing", controller="adaptive", rate_hz=250.0, duration_s=25.0)
+    a = make_simulator(s._replace(record_every=0))(p, jax.random.key(5))
+    b = make_simulator(s._replace(record_every=25))(p, jax.random.key(5))
+    return p, s, a, b
+
+
+def test_stopping_after_touchdown_gives_the_same_outputs(landing_pair):
+    """The no-history loop ends at the touchdown; every output equals the full-horizon run's."""
+    _, s, a, b = landing_pair
+    assert int(a.status) == TOUCHDOWN
+    assert float(a.t_end) < 0.8 * s.n_steps / 250.0  # the early stop had steps to skip
+    for name in ("status", "t_end", "x_end", "td_horizontal_error", "td_vertical_speed"):
+        assert np.array_equal(np.asarray(getattr(a, name)), np.asarray(getattr(b, name))), name
+    for x, y in zip(jax.tree.leaves(a.metrics), jax.tree.leaves(b.metrics), strict=True):
+        assert np.array_equal(np.asarray(x), np.asarray(y))
+    # the history covers the whole horizon, frozen after the touchdown
+    assert b.history["t"].shape[0] == s.n_steps // 25
+    after = np.asarray(b.history["t"]) > float(b.t_end)
+    assert after.any() and np.all(np.asarray(b.history["active"])[after] == 0.0)
+
+
+def test_runs_without_diagnostics_fly_the_same(landing_pair):
+    """diagnostics=False changes no flown quantity and reports the skipped ones as NaN."""
+    p, s, a, _ = landing_pair
+    c = make_simulator(s._replace(diagnostics=False))(p, jax.random.key(5))
+    oa, oc = _o(a), _o(c)
+    skipped = (
+        "disturbance_rms_error",
+        "disturbance_ekf_rms_error",
+        "mean_nees",
+        "saturation_fraction",
+        "max_abs_weight",
+    )
+    for k in oa:
+        if k in skipped:
+            assert np.all(np.isfinite(oa[k])) and np.all(np.isnan(oc[k])), k
+        else:
+            assert np.array_equal(oa[k], oc[k]), k
+    assert np.array_equal(np.asarray(a.x_end), np.asarray(c.x_end))

@@ -51,7 +51,9 @@ VARIANTS = ("adaptive", "di")
 
 
 def _case(cfg: QuadrotorConfig, controller: str = "adaptive"):
-    return build_from_config(cfg, "landing", controller, record=False)
+    p, st = build_from_config(cfg, "landing", controller, record=False)
+    # the table has no estimator/learning diagnostics, so the runs do not compute them
+    return p, st._replace(diagnostics=False)
 
 
 def validate(cfg: QuadrotorConfig) -> None:

@@ -18,9 +18,12 @@ Contract (for Monte Carlo campaigns and the CLI)
   the scalar outcome dict (status code, touchdown horizontal error, vertical speed, tilt,
   position/attitude RMS errors, rotor thrust min/max, ...).
 
-Time loop: one ``lax.scan`` of fixed length ``settings.n_steps`` (period ``params.ctrl.dt``);
-touchdown (CoG height <= ``params.h_gear``) is an event: the state is frozen from then on
-(masking) and the touchdown values are recorded. Status codes are in :data:`STATUS`.
+Time loop: ``settings.n_steps`` steps (period ``params.ctrl.dt``) in blocks of
+:data:`NOISE_BLOCK`; touchdown (CoG height <= ``params.h_gear``) is an event: the state is
+frozen from then on (masking) and the touchdown values are recorded. Status codes are in
+:data:`STATUS`. With a history (``record_every > 0``) the blocks are one ``lax.scan`` of fixed
+length; without one they are a ``lax.while_loop`` that stops after the block in which the run
+ended (under ``vmap``: when every lane has ended), which gives the same outputs.
 
 Per step: sensors (noise from the key) -> :func:`~softlanding.quadrotor.controller.controller_step`
 -> optional first-order motor lag (exact discretisation) -> one RK4 step of the plant with the
@@ -91,7 +94,15 @@ class SimParams(NamedTuple):
 
 class SimSettings(NamedTuple):
     """Static settings. ``record_every = 0`` keeps no history (campaigns); otherwise every
-    ``record_every``-th step is kept (the full-rate history is built first, then decimated)."""
+    ``record_every``-th step is kept (the full-rate history is built first, then decimated).
+
+    ``diagnostics = False`` skips the estimator and learning diagnostics: the true disturbance
+    ``d(X)``, the NEES, saturation counts and the weight-norm maximum. The flight is the same
+    bit for bit (none of them feeds back); their outcomes (``disturbance_rms_error``,
+    ``disturbance_ekf_rms_error``, ``mean_nees``, ``saturation_fraction``,
+    ``max_abs_weight``) are then NaN and their history entries NaN. Campaigns that do not
+    report them use it: XLA does not remove unused quantities carried through the time loop.
+    """
 
     n_steps: int
     controller: str = "adaptive"
@@ -100,6 +111,7 @@ class SimSettings(NamedTuple):
     gyro_every: int = 1
     gps_every: int = 1
     record_every: int = 0
+    diagnostics: bool = True
 
     def controller_settings(self) -> ControllerSettings:
         return ControllerSettings(
@@ -207,8 +219,6 @@ def _step_active(carry: _Carry, noise: jax.Array, p: SimParams, st: SimSettings)
     gust = a * carry.gust + p.gust_sigma * jnp.sqrt(1.0 - a * a) * n_gust
     u = jnp.concatenate([f_act, p.wind + gust])
     x_new, xdot = _rk4_with_k1(x, u, p.plant, dt)
-    # true d(X), eq. (1.3): plant Euler acceleration minus the controller's nominal model
-    d_true = xdot[RATE] - euler_accel(x[ATT], x[RATE], info["tau_achieved"], p.ctrl.inertia)
     x_new = x_new.at[RATE].add(dt * p.proc_noise * n_proc)
     # events
     tilt = tilt_angle(x_new[ATT])
@@ -237,26 +247,36 @@ def _step_active(carry: _Carry, noise: jax.Array, p: SimParams, st: SimSettings)
     learn = fa * (t >= p.t_learn)
     pos_sq = jnp.sum((x[POS] - info["pos_ref"]) ** 2)
     att_err = ekf.wrap_angle(x[ATT] - info["eul_ref"])
-    err = jnp.concatenate([ekf.wrap_angle(info["eul_est"] - x[ATT]), info["rate_est"] - x[RATE]])
-    nees_k = ekf.nees(err, info["P"])
-    thr_raw = info["thrusts_raw"]
-    sat = jnp.any((thr_raw < 0.0) | (thr_raw > p.ctrl.thrust_max))
-    m = _Metrics(
+    m = m._replace(
         n=m.n + fa,
-        n_learn=m.n_learn + learn,
         pos_sq=m.pos_sq + fa * pos_sq,
         att_sq=m.att_sq + fa * jnp.sum(att_err**2),
-        dist_sq=m.dist_sq + learn * (info["d_hat"] - d_true) ** 2,
-        dist_est_sq=m.dist_est_sq + learn * (info["d_est"] - d_true) ** 2,
         thrust_min=jnp.where(active, jnp.minimum(m.thrust_min, jnp.min(f_act)), m.thrust_min),
         thrust_max=jnp.where(active, jnp.maximum(m.thrust_max, jnp.max(f_act)), m.thrust_max),
-        n_sat=m.n_sat + fa * sat,
-        w_norm_max=jnp.where(
-            active, jnp.maximum(m.w_norm_max, jnp.max(jnp.abs(cs_new.W))), m.w_norm_max
-        ),
-        nees_sum=m.nees_sum + fa * nees_k,
         max_tilt=jnp.where(active, jnp.maximum(m.max_tilt, tilt_angle(x[ATT])), m.max_tilt),
     )
+    if st.diagnostics:
+        # true d(X), eq. (1.3): plant Euler acceleration minus the controller's nominal model
+        d_true = xdot[RATE] - euler_accel(x[ATT], x[RATE], info["tau_achieved"], p.ctrl.inertia)
+        err = jnp.concatenate(
+            [ekf.wrap_angle(info["eul_est"] - x[ATT]), info["rate_est"] - x[RATE]]
+        )
+        nees_k = ekf.nees(err, info["P"])
+        thr_raw = info["thrusts_raw"]
+        sat = jnp.any((thr_raw < 0.0) | (thr_raw > p.ctrl.thrust_max))
+        m = m._replace(
+            n_learn=m.n_learn + learn,
+            dist_sq=m.dist_sq + learn * (info["d_hat"] - d_true) ** 2,
+            dist_est_sq=m.dist_est_sq + learn * (info["d_est"] - d_true) ** 2,
+            n_sat=m.n_sat + fa * sat,
+            w_norm_max=jnp.where(
+                active, jnp.maximum(m.w_norm_max, jnp.max(jnp.abs(cs_new.W))), m.w_norm_max
+            ),
+            nees_sum=m.nees_sum + fa * nees_k,
+        )
+    else:
+        d_true = jnp.full(3, jnp.nan)
+        nees_k = jnp.asarray(jnp.nan)
     cs_next = jax.tree.map(lambda a_, b_: jnp.where(active, a_, b_), cs_new, carry.cs)
     new = _Carry(x_next, f_act, cs_next, gust, status, t_end, td, m, carry.k + 1)
     rec = {
@@ -326,10 +346,24 @@ def simulate(params: SimParams, key: jax.Array, settings: SimSettings) -> SimOut
         c, recs = jax.lax.scan(step, c, _noise_block(key, b, NOISE_BLOCK), unroll=UNROLL)
         return c, (recs if rec_every > 0 else None)
 
-    carry, recs = jax.lax.scan(block, carry, jnp.arange(n_blocks))
     history = None
     if rec_every > 0:
+        carry, recs = jax.lax.scan(block, carry, jnp.arange(n_blocks))
         history = jax.tree.map(lambda r: r.reshape((-1,) + r.shape[2:]), recs)
+    else:
+        # No history: stop after the block in which the run ended. Every later step would be
+        # frozen (only the clock advances), so the outputs are the same bit for bit; under
+        # ``vmap`` the loop runs until the last lane of the batch has ended.
+        def more(s):
+            c, b = s
+            return (b < n_blocks) & (c.status == RUNNING)
+
+        def next_block(s):
+            c, b = s
+            return block(c, b)[0], b + 1
+
+        carry, _ = jax.lax.while_loop(more, next_block, (carry, jnp.asarray(0)))
+        carry = carry._replace(k=jnp.asarray(n_blocks * NOISE_BLOCK, carry.k.dtype))
     if rest:
         noise = _noise_block(key, jnp.asarray(n_blocks), NOISE_BLOCK)[:rest]
         carry, recs_rest = jax.lax.scan(step, carry, noise)
@@ -338,6 +372,16 @@ def simulate(params: SimParams, key: jax.Array, settings: SimSettings) -> SimOut
     if history is not None:
         history = jax.tree.map(lambda r: r[::rec_every], history)
     status = jnp.where(carry.status == RUNNING, TIMEOUT, carry.status)
+    metrics = carry.m
+    if not settings.diagnostics:  # not computed: NaN, never zeros that look like results
+        nan = jnp.asarray(jnp.nan)
+        metrics = metrics._replace(
+            dist_sq=jnp.full(3, nan),
+            dist_est_sq=jnp.full(3, nan),
+            n_sat=nan,
+            w_norm_max=nan,
+            nees_sum=nan,
+        )
     return SimOutput(
         status=status,
         t_end=carry.t_end,
@@ -345,7 +389,7 @@ def simulate(params: SimParams, key: jax.Array, settings: SimSettings) -> SimOut
         td_horizontal_error=carry.td[0],
         td_vertical_speed=carry.td[1],
         td_tilt=carry.td[2],
-        metrics=carry.m,
+        metrics=metrics,
         history=history,
     )
 
