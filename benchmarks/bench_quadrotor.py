@@ -94,8 +94,9 @@ def main() -> None:
         f"Machine: {machine_line()}; 1-min load average at start {load0:.1f} (the machine is"
         " shared: numbers above ~2 mean other jobs competed for the 2 cores).",
         "",
-        f"Landing scenario, {DURATION_S:g} s simulated at {RATE_HZ:g} Hz (one `lax.scan`: plant"
-        " RK4, sensors, EKF, three RBF networks, both loops); best of 3 runs after compilation.",
+        f"Landing scenario, {DURATION_S:g} s simulated at {RATE_HZ:g} Hz (one compiled time"
+        " loop: plant RK4, sensors, EKF, three RBF networks, both loops); best of 3 runs after"
+        " compilation.",
         "",
         "| controller | compile [s] | run [s] | real-time factor | us/step | status |",
         "|---|---|---|---|---|---|",
@@ -112,8 +113,9 @@ def main() -> None:
         f" aggregate {b['rtf_aggregate']:.0f}x real time ({b['us_per_run_step']:.1f} us per"
         f" run-step), {b['touchdowns']}/{BATCH} touchdowns.",
         "",
-        "The landing touches down at ~15 s; steps after the event are skipped (`lax.cond`), so"
-        " us/step is averaged over the 20 000-step horizon. Target of the issue: >= 100x real time"
+        "The landing touches down at ~15 s; the time loop stops after the noise block of the"
+        " touchdown (under `jax.vmap`, after the last lane's), so us/step is averaged over the"
+        " 20 000-step horizon. Target of the issue: >= 100x real time"
         " for one landing after compilation; see docs/quadrotor.md (Performance).",
     ]
     md = "\n".join(lines)
