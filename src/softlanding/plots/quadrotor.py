@@ -130,9 +130,12 @@ def fig_disturbance(h: dict[str, np.ndarray], channel: int, title: str = "") -> 
     ax.plot(t, h["d_est"][m, channel], color="0.75", lw=0.5, label="EKF-derived (2.9)")
     ax.plot(t, h["d_true"][m, channel], "k", lw=1.4, label="actual")
     ax.plot(t, h["d_hat"][m, channel], "r--", lw=1.2, label="network")
-    d = h["d_true"][m, channel]
-    span = max(1e-3, float(np.max(np.abs(d))))
-    ax.set_ylim(-3.0 * span, 3.0 * span)
+    # scaled to the actual and the network disturbance (the EKF-derived estimate is white-noise
+    # dominated and may leave the axes), so neither of the two compared curves is cut off
+    shown = np.concatenate([h["d_true"][m, channel], h["d_hat"][m, channel]])
+    shown = shown[np.isfinite(shown)]
+    span = max(1e-3, float(np.max(np.abs(shown)))) if shown.size else 1.0
+    ax.set_ylim(-1.5 * span, 1.5 * span)
     ax.set_xlabel("t [s]")
     ax.set_ylabel(f"d_{channel + 1} [rad/s^2]")
     ax.set_title(f"Disturbance, channel {channel + 1} ({AXES[channel]}) {title}")
@@ -154,7 +157,9 @@ def fig_thrusts(h: dict[str, np.ndarray], thrust_max: float, title: str = "") ->
     ax.set_ylabel("thrust [N]")
     ax.set_title(f"Rotor thrusts {title}")
     ax.grid(alpha=0.3)
-    ax.legend(ncol=5, fontsize=8)
+    # below the axes, so that it covers neither the curves nor the T_max line
+    ax.legend(ncol=5, fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.14))
+    fig.subplots_adjust(bottom=0.24)
     return fig
 
 
