@@ -81,3 +81,13 @@ def test_parse_value():
     assert parse_value("true") is True
     assert parse_value("uniform") == "uniform"
     assert parse_value("[1, 2.5]") == [1, 2.5]
+
+
+def test_list_items_are_named_with_brackets():
+    """A list item is named ``field[i]``, in pydantic's errors as in the finiteness check."""
+    with pytest.raises(InputError) as err:
+        load_config(Cfg, None, ["vehicle.position_m=[1, 2]"])
+    assert err.value.field == "vehicle.position_m[2]"
+    with pytest.raises(InputError) as err:
+        load_config(Cfg, None, ["vehicle.position_m=[1, 2, nan]"])
+    assert err.value.field == "vehicle.position_m[2]"

@@ -118,9 +118,13 @@ def _check_finite(obj: Any, where: str) -> None:
 
 
 def format_validation_error(err: ValidationError) -> InputError:
-    """Turn the first pydantic error into an :class:`InputError` with a dotted field name."""
+    """Turn the first pydantic error into an :class:`InputError` with a dotted field name
+    (list items as ``name[i]``, as the cross-field checks write them)."""
     first = err.errors()[0]
-    loc = ".".join(str(p) for p in first["loc"]) or "config"
+    loc = ""
+    for part in first["loc"]:
+        loc += f"[{part}]" if isinstance(part, int) else (f".{part}" if loc else str(part))
+    loc = loc or "config"
     kind = first["type"]
     msg = first["msg"]
     if kind == "extra_forbidden":
