@@ -49,7 +49,7 @@ def _report(out: Path, title: str) -> None:
     """Write the run folder's self-contained HTML report and say where it is."""
     from softlanding.report import write_html_report
 
-    typer.echo(f"report: {write_html_report(out, title=title)}")
+    typer.echo(f"report: {write_html_report(out, title=title).resolve()}")
 
 
 def _fail(err: InputError) -> None:

@@ -420,7 +420,7 @@ def run_lunar(cfg: LunarConfig, out: Path | str, echo: Callable[[str], Any] = pr
         f"{summary['terminal_velocity_error_mps']:.2e} m/s, cut-off tilt {tilt:.3f} deg, "
         f"touchdown {summary['touchdown_speed_mps']:.2f} m/s, peak thrust {peak:.0f} N"
     )
-    echo(f"  wrote {Path(out)}")
+    echo(f"  wrote {Path(out).resolve()}")
     return summary
 
 

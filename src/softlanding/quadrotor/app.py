@@ -458,7 +458,7 @@ def run_quadrotor(
         f"wall {summary['wall_time_s']:.2f} s (x{summary['real_time_factor']:.0f} real time), "
         f"compile {summary['compile_time_s']:.1f} s"
     )
-    echo(f"wrote {Path(out)}")
+    echo(f"wrote {Path(out).resolve()}")
     if not math.isfinite(summary["sim_time_s"]):
         raise InputError("simulation", "non-finite simulation time")  # pragma: no cover
     return summary
