@@ -12,9 +12,10 @@ Conventions (z up, body x forward, y left):
 
 Everything here is traceable by JAX (``jit``/``vmap``/``grad``). Sines and cosines come from
 :func:`softlanding.core.trig.sincos` (vectorisable by XLA CPU, within 2 ulp of the C library),
-one call on the whole angle vector per matrix. (XLA does not merge the calls of different
-matrices on the same angles: each is isolated by optimization barriers; passing one
-``sincos`` result to all of them would save an estimated 5 % of a quadrotor step.)
+one call on the whole angle vector per matrix. Calls on the same angles are merged by XLA's
+common-subexpression elimination: passing one ``sincos`` result to all matrices of a plant
+evaluation halved the reductions in the lowered Monte Carlo chunk program (38 to 20) and left
+the compiled one unchanged (78 reductions, same flop count), so the simple form is kept.
 """
 
 from __future__ import annotations
