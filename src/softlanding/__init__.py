@@ -41,8 +41,9 @@ import sys as _sys
 #    by default, also on AVX-512 machines. With the batch on the minor axis (Monte Carlo
 #    chunks) every elementwise loop runs over the lanes, so wider vectors do twice the work
 #    per instruction: measured on the 2-core AVX-512 machine, the arithmetic ceiling of
-#    benchmarks/bench_montecarlo.py went from 47 to 93 Gflop/s and a 64-lane quadrotor chunk
-#    from 2.17 to 1.89 us per run-step; a single landing was unchanged (5.3-5.5 us per step).
+#    benchmarks/bench_montecarlo.py went from 47 to 89-93 Gflop/s and a 64-lane quadrotor chunk
+#    from 2.17-2.40 to 1.89-1.98 us per run-step; a single landing was unchanged (5.3-6.9 us
+#    per step either way, ad-hoc scripts on the shared machine; docs/performance.md item 9).
 #    Set only where the CPU reports avx512f, and only for the tested jaxlib releases (an
 #    unknown flag aborts XLA).
 _SMALL_LOOP_BYTES = 10**12
@@ -109,9 +110,10 @@ if _TUNE:
     _add_backend_option("xla_cpu_small_while_loop_byte_threshold", str(_SMALL_LOOP_BYTES))
     # an unknown *flag* aborts XLA at start-up, so this one is set only for the jaxlib
     # releases it was tested with (older ones have no YNNPACK fusions to turn off)
-    if _jaxlib_version()[:2] in _YNN_FLAG_JAXLIB:
+    _jaxlib = _jaxlib_version()[:2]  # read once: package metadata lookups are not free
+    if _jaxlib in _YNN_FLAG_JAXLIB:
         _add_xla_flag("xla_cpu_experimental_ynn_fusion_type", "")
-    if _jaxlib_version()[:2] in _VECTOR_FLAG_JAXLIB and _cpu_has_avx512():
+    if _jaxlib in _VECTOR_FLAG_JAXLIB and _cpu_has_avx512():
         _add_xla_flag("xla_cpu_prefer_vector_width", "512")
 
 import jax  # noqa: E402
