@@ -2,7 +2,7 @@
 
 Run directly: ``python benchmarks/bench_quadrotor.py`` (writes the ``quadrotor`` section of
 docs/benchmarks.md). Compile time is reported apart from run time; run times are the best of
-``REPEAT`` calls of the compiled function.
+``REPEAT_SINGLE`` (single landings) or ``REPEAT`` (the batch) calls of the compiled function.
 """
 
 from __future__ import annotations
@@ -32,15 +32,17 @@ RATE_HZ = 1000.0
 DURATION_S = 20.0
 BATCH = 100
 REPEAT = 3
+#: runs of each single landing (their best is reported; the machine's noise is up to 2x)
+REPEAT_SINGLE = 10
 
 
-def _time(f, *args):
+def _time(f, *args, repeat: int = REPEAT):
     t0 = time.perf_counter()
     compiled = f.lower(*args).compile()
     t_compile = time.perf_counter() - t0
     best = np.inf
     out = None
-    for _ in range(REPEAT):
+    for _ in range(repeat):
         t0 = time.perf_counter()
         out = jax.block_until_ready(compiled(*args))
         best = min(best, time.perf_counter() - t0)
@@ -68,7 +70,7 @@ def single(controller: str, last_metre: bool = False) -> dict:
         **(LAST_METRE if last_metre else {}),
     )
     f = jax.jit(partial(simulate, settings=s))
-    tc, tr, out = _time(f, p, jax.random.key(0))
+    tc, tr, out = _time(f, p, jax.random.key(0), repeat=REPEAT_SINGLE)
     o = outcomes(out)
     return {
         "controller": controller + (" + every last-metre effect" if last_metre else ""),
@@ -77,6 +79,7 @@ def single(controller: str, last_metre: bool = False) -> dict:
         "rtf": duration / tr,
         "us_per_step": tr / s.n_steps * 1e6,
         "status": int(o["status"]),
+        "sim_s": float(o["sim_time_s"]),
     }
 
 
@@ -107,6 +110,7 @@ def main() -> None:
     rows = [single(c) for c in ("adaptive", "di", "pid")]
     rows.append(single("adaptive", last_metre=True))
     b = batch("adaptive")
+    lm = rows[-1]
     lines = [
         "## Quadrotor closed loop (`benchmarks/bench_quadrotor.py`)",
         "",
@@ -114,8 +118,10 @@ def main() -> None:
         " shared: numbers above ~2 mean other jobs competed for the 2 cores).",
         "",
         f"Landing scenario, {DURATION_S:g} s simulated at {RATE_HZ:g} Hz (one compiled time"
-        " loop: plant RK4, sensors, EKF, three RBF networks, both loops); best of 3 runs after"
-        " compilation.",
+        " loop: plant RK4, sensors, EKF, three RBF networks, both loops); best of"
+        f" {REPEAT_SINGLE} runs after compilation (on this shared machine one compiled landing"
+        " took 0.11-0.28 s from run to run, measured 2026-12-17: the best is the least"
+        " disturbed).",
         "",
         "| controller | compile [s] | run [s] | real-time factor | us/step | status |",
         "|---|---|---|---|---|---|",
@@ -139,8 +145,10 @@ def main() -> None:
         "",
         "Last row (issue 17): Sanchez-Cuevas ground effect per rotor, landing gear (contact"
         " forces in every RK4 stage, run on until settled) and Dryden turbulence (W20 = 5 m/s),"
-        f" {DURATION_LAST_METRE_S:g} s horizon (touchdown ~20.6 s: the ground cushion delays"
-        " it); the real-time factor is the horizon over the wall time.",
+        f" {DURATION_LAST_METRE_S:g} s horizon (touchdown ~21.6 s: the ground cushion delays"
+        " it; the loop stops once settled); the real-time factor is the horizon over the wall"
+        f" time, and {lm['sim_s']:.1f} s simulated over the wall time gives"
+        f" {lm['sim_s'] / lm['run_s']:.0f}x.",
     ]
     md = "\n".join(lines)
     print(md)
