@@ -51,6 +51,24 @@ def test_spiral_compare_writes_table_and_figure(tmp_path):
     assert (out / "figures" / "comparison.png").is_file()
     sweep = (out / "wind_sweep.md").read_text()
     assert sweep.count("| adaptive |") == 21 and "Lowest failing speed" in sweep
+    # issue 17: every controller with each last-metre effect on and off
+    with (out / "last_metre.csv").open() as fh:
+        lm = list(csv.DictReader(fh))
+    assert len(lm) == 15  # 3 controllers x (report plant, gear, +GE, +Dryden, every effect)
+    assert {r["controller"] for r in lm} == {"adaptive", "di", "pid"}
+    assert {r["effects"] for r in lm} == {
+        "report plant", "landing gear", "+ ground effect", "+ Dryden", "every effect"
+    }  # fmt: skip
+    for r in lm:  # the gear cases report the foot contact; every case a real touchdown time
+        assert r["status"] in {"touchdown", "crash", "tipped_over", "upset"}, r
+        assert float(r["touchdown_time_s"]) > 0.0
+    # the report-plant rows are the main table's wind-0 runs (same program, same seed)
+    main = {r["controller"]: r for r in rows if r["wind_mps"] == "0.0" and r["blade_flapping"]
+            == "True"}  # fmt: skip
+    for r in lm:
+        if r["effects"] == "report plant":
+            assert r["position_rms_error_m"] == main[r["controller"]]["position_rms_error_m"]
+    assert "Last metre" in (out / "last_metre.md").read_text()
 
 
 @pytest.mark.parametrize(
@@ -71,6 +89,12 @@ def test_spiral_compare_writes_table_and_figure(tmp_path):
         (["--set", "aerodynamics.drag_area_m2=[0.03, 2, 0.06]"], "aerodynamics.drag_area_m2"),
         (["--set", "aerodynamics.body_drag=3"], "aerodynamics.body_drag"),
         (["--scenario", "hover"], "--scenario"),
+        (["--scenario", "deck", "--set", "deck.motion=ocean"], "deck.motion"),
+        (["--scenario", "deck", "--set", "deck.motion=custom", "--set", "deck.heave=[[9,5,0]]"],
+         "deck.heave"),
+        (["--scenario", "deck", "--set", "deck.sensor_rate_hz=300"], "deck.sensor_rate_hz"),
+        (["--scenario", "deck", "--set", "initial.position_m=[4, 4, 0.5]", "--set",
+          "deck.motion=sea_state_6"], "initial.position_m[2]"),
         (["--controller", "lqr"], "--controller"),
     ],
 )
@@ -83,6 +107,35 @@ def test_bad_input_one_line_exit_2_nothing_written(tmp_path, args, field):
     assert len(text.splitlines()) == 1, text
     assert field in text
     assert not out.exists()
+
+
+def test_deck_run_writes_the_deck_and_relative_criteria(tmp_path):
+    """Issue 17: ``--scenario deck`` lands on a moving deck (small vessel, landing gear on) and
+    writes the deck's columns, its figure and the deck-relative criteria."""
+    out = tmp_path / "deck"
+    res = runner.invoke(
+        app,
+        ["quadrotor", "--scenario", "deck", "--out", str(out), *FAST,
+         "--set", "deck.motion=small_vessel", "--set", "landing_gear.enabled=true"],
+    )  # fmt: skip
+    assert res.exit_code == 0, res.output
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["scenario"] == "deck" and summary["status"] == "touchdown"
+    crit = summary["criteria_detail"]
+    assert crit["relative_vertical_speed_le_0.3"]["limit"] == 0.3
+    assert crit["relative_tilt_le_5deg"]["pass"] and crit["settled"]["pass"]
+    assert "vertical_speed_le_0.2" not in crit
+    assert 0.0 <= summary["deck_tracking_error_max_m"] < 0.3
+    with (out / "trajectory.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    for col in ("deck_x_m", "deck_y_m", "deck_z_m", "deck_roll_rad", "deck_pitch_rad",
+                "deck_heave_meas_m", "deck_heave_est_m"):  # fmt: skip
+        assert col in rows[0]
+    # the deck is under the target and heaves (small vessel: 0.3 m + 0.1 m)
+    z = [float(r["deck_z_m"]) for r in rows]
+    assert float(rows[0]["deck_x_m"]) == 5.0 and max(z) - min(z) > 0.3
+    assert (out / "figures" / "deck.png").is_file()
+    assert "deck (at touchdown)" in (out / "report.html").read_text()
 
 
 def test_strong_steady_wind_now_pushes_the_vehicle_off_its_landing(tmp_path):

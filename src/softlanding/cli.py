@@ -99,7 +99,9 @@ def lunar(
 
 @app.command()
 def quadrotor(
-    scenario: Annotated[str, typer.Option("--scenario", help="landing | spiral")] = "landing",
+    scenario: Annotated[
+        str, typer.Option("--scenario", help="landing | spiral | deck")
+    ] = "landing",
     controller: Annotated[
         str, typer.Option("--controller", help="adaptive | di | pid")
     ] = "adaptive",
@@ -119,8 +121,10 @@ def quadrotor(
         from softlanding.io.run_folder import RunLock
         from softlanding.quadrotor.app import QuadrotorConfig, run_quadrotor
 
-        if scenario not in ("landing", "spiral"):
-            raise InputError("--scenario", "must be one of 'landing', 'spiral'", got=scenario)
+        if scenario not in ("landing", "spiral", "deck"):
+            raise InputError(
+                "--scenario", "must be one of 'landing', 'spiral', 'deck'", got=scenario
+            )
         if controller not in ("adaptive", "di", "pid"):
             raise InputError(
                 "--controller", "must be one of 'adaptive', 'di', 'pid'", got=controller

@@ -8,6 +8,7 @@ from softlanding.core.errors import InputError
 from softlanding.io.config import load_config
 from softlanding.quadrotor.config import (
     LANDING_LAST_METRE_DURATION_S,
+    SPIRAL_LAST_METRE_DURATION_S,
     QuadrotorConfig,
     build_from_config,
     check_config,
@@ -38,6 +39,7 @@ def test_switches_build_the_models():
     assert float(p.dryden.w20) == pytest.approx(7.7)
     assert s.gear and s.turbulence == "dryden"
     assert flight_steps(cfg)[0] == LANDING_LAST_METRE_DURATION_S
+    assert flight_steps(cfg, "spiral")[0] == SPIRAL_LAST_METRE_DURATION_S  # 26 s + cushion
     assert s.n_steps == round(LANDING_LAST_METRE_DURATION_S * cfg.simulation.rate_hz)
 
 

@@ -244,6 +244,35 @@ def fig_weights(h: dict[str, np.ndarray], channel: int, title: str = "") -> Figu
     return fig
 
 
+def fig_deck(h: dict[str, np.ndarray], h_gear: float, title: str = "") -> Figure:
+    """Moving deck: the vehicle's feet height against the deck's heave (true, measured,
+    estimated) and the reference, the relative height, and the deck's roll and pitch."""
+    m = _active(h)
+    t = h["t"][m]
+    d = h["deck"][m]
+    feet = h["x"][m, 2] - h_gear
+    fig, axs = _subplots(3, 1, sharex=True, figsize=(8, 7.5))
+    axs[0].plot(t, h["deck_meas"][m, 0], color="0.7", lw=0.5, label="deck heave (measured)")
+    axs[0].plot(t, d[:, 0], color="#795548", label="deck heave (true)")
+    axs[0].plot(t, h["deck_est"][m, 0], "g:", label="deck heave (estimated)")
+    axs[0].plot(t, h["pos_ref"][m, 2] - h_gear, "k--", lw=0.8, label="reference (feet)")
+    axs[0].plot(t, feet, "b", label="vehicle feet")
+    axs[0].set_ylabel("height [m]")
+    axs[0].legend(fontsize=8, loc="upper right")
+    axs[0].set_title(f"Moving deck ({title})")
+    axs[1].plot(t, feet - d[:, 0], "b")
+    axs[1].axhline(0.0, color="#795548", lw=0.8)
+    axs[1].set_ylabel("feet above deck centre [m]")
+    axs[2].plot(t, np.degrees(d[:, 1]), label="deck roll")
+    axs[2].plot(t, np.degrees(d[:, 2]), label="deck pitch")
+    axs[2].set_ylabel("[deg]")
+    axs[2].legend(fontsize=8)
+    axs[-1].set_xlabel("t [s]")
+    for a in axs:
+        a.grid(alpha=0.3)
+    return fig
+
+
 def all_figures(h: dict[str, np.ndarray], params: Any, title: str = "") -> dict[str, Figure]:
     """All run figures keyed by file stem (report numbering)."""
     mass = float(np.asarray(params.ctrl.mass))
@@ -263,6 +292,8 @@ def all_figures(h: dict[str, np.ndarray], params: Any, title: str = "") -> dict[
         "fig2_13_weights_w2": fig_weights(h, 1, title),
         "fig2_14_weights_w3": fig_weights(h, 2, title),
     }
+    if "deck" in h:
+        figs["deck"] = fig_deck(h, float(np.asarray(params.h_gear)), title)
     return figs
 
 

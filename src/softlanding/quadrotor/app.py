@@ -46,6 +46,8 @@ from softlanding.quadrotor.config import (
     flight_steps,
     success_criteria,
 )
+from softlanding.quadrotor.effects import W20_COMPARE_MPS, effects_comparison
+from softlanding.quadrotor.scenarios import SCENARIOS
 from softlanding.quadrotor.windsweep import SPEEDS, wind_direction, wind_limit, wind_sweep
 
 __all__ = [
@@ -125,8 +127,14 @@ def clean_times(t: np.ndarray, rate_hz: float) -> np.ndarray:
     return np.round(np.asarray(t, dtype=float) * rate_hz) / rate_hz
 
 
-def _write_trajectory_csv(path: Path, h: dict[str, np.ndarray], rate_hz: float) -> None:
-    """``trajectory.csv``: every recorded sample of the flight, full float64 precision."""
+def _write_trajectory_csv(
+    path: Path,
+    h: dict[str, np.ndarray],
+    rate_hz: float,
+    deck_xy: tuple[float, float] = (0.0, 0.0),
+) -> None:
+    """``trajectory.csv``: every recorded sample of the flight, full float64 precision (with
+    the deck's columns on a moving deck, centred at ``deck_xy`` [m])."""
     act = h["active"] > 0
     n = int(np.sum(act)) if np.any(act) else len(h["t"])
     cols: list[tuple[str, np.ndarray]] = [("t_s", clean_times(h["t"], rate_hz))]
@@ -146,6 +154,19 @@ def _write_trajectory_csv(path: Path, h: dict[str, np.ndarray], rate_hz: float) 
         cols.append((f"d_net_{ax}_radps2", h["d_hat"][:, i]))
         cols.append((f"d_ekf_{ax}_radps2", h["d_est"][:, i]))
     cols.append(("nees", h["nees"]))
+    if "deck" in h:  # moving deck: its true pose (deck centre) and the controller's view of it
+        d = h["deck"]
+        n_rows = len(h["t"])
+        cols += [
+            ("deck_x_m", np.full(n_rows, deck_xy[0])),
+            ("deck_y_m", np.full(n_rows, deck_xy[1])),
+            ("deck_z_m", d[:, 0]),
+            ("deck_roll_rad", d[:, 1]),
+            ("deck_pitch_rad", d[:, 2]),
+            ("deck_vz_mps", d[:, 3]),
+            ("deck_heave_meas_m", h["deck_meas"][:, 0]),
+            ("deck_heave_est_m", h["deck_est"][:, 0]),
+        ]
     with path.open("w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow([c[0] for c in cols])
@@ -192,7 +213,7 @@ def _summary(
     cfg: QuadrotorConfig, scenario: str, controller: str, res: dict[str, Any]
 ) -> dict[str, Any]:
     o = _scalarise(res["outcomes"])
-    detail = criteria_detail(o, cfg.vehicle.thrust_max_N)
+    detail = criteria_detail(o, cfg.vehicle.thrust_max_N, scenario)
     crit = {k: d["pass"] for k, d in detail.items()}
     code = o["status"]
     return {
@@ -216,11 +237,14 @@ def _summary(
 
 
 def _comparison(
-    cfg: QuadrotorConfig, scenario: str, echo: Callable[[str], Any]
+    cfg: QuadrotorConfig,
+    scenario: str,
+    echo: Callable[[str], Any],
+    cache: dict[Any, Any] | None = None,
 ) -> tuple[list[dict[str, Any]], dict[tuple[str, bool], Any]]:
     rows: list[dict[str, Any]] = []
     hists: dict[tuple[str, bool], Any] = {}
-    cache: dict[Any, Any] = {}
+    cache = {} if cache is None else cache
     ex, ey = wind_direction(cfg)
     for speed in COMPARE_WIND_MPS:
         for ctrl in ("adaptive", "di", "pid"):
@@ -232,7 +256,7 @@ def _comparison(
                 p, s = build_from_config(c, scenario, ctrl, blade_flapping=flap)
                 res = run_case(p, s, cfg.seed, cache)
                 o = _scalarise(res["outcomes"])
-                crit = success_criteria(o, cfg.vehicle.thrust_max_N)
+                crit = success_criteria(o, cfg.vehicle.thrust_max_N, scenario)
                 row = {
                     "controller": ctrl,
                     "blade_flapping": flap,
@@ -305,14 +329,17 @@ def run_quadrotor(
     ``compare``, also ``comparison.md``, ``comparison.csv`` (adaptive/di/pid x flapping on/off x
     steady wind :data:`COMPARE_WIND_MPS`), ``comparison_history.csv`` (attitude errors, altitude
     and horizontal error of every case against time, wind 0), ``figures/comparison.png``
-    (wind 0) and ``wind_sweep.md`` (success against wind speed, lowest failing speed per
-    controller).
+    (wind 0), ``wind_sweep.md`` (success against wind speed, lowest failing speed per
+    controller) and ``last_metre.md`` / ``last_metre.csv`` (every controller with the landing
+    gear, ground effect and Dryden turbulence on and off, :mod:`softlanding.quadrotor.effects`).
     Returns the summary dict as written to ``summary.json`` (``success`` = landing criteria
     hold; a metric that does not apply, NaN, is None: null in the JSON, e.g. every flight
     metric of a run that ended non-finite).
     """
-    if scenario not in ("landing", "spiral"):
-        raise InputError("--scenario", "must be one of 'landing', 'spiral'", got=scenario)
+    if scenario not in SCENARIOS:
+        raise InputError(
+            "--scenario", "must be one of " + ", ".join(f"'{x}'" for x in SCENARIOS), got=scenario
+        )
     if controller not in ("adaptive", "di", "pid"):
         raise InputError("--controller", "must be one of 'adaptive', 'di', 'pid'", got=controller)
     check_config(cfg, scenario)
@@ -344,13 +371,20 @@ def _run_locked(
     rows = None
     hists = None
     sweep = None
+    effects: list[dict[str, Any]] | None = None
     if compare:
         echo(
             "comparison (same seed): adaptive / di / pid, flapping on and off, steady wind "
             + ", ".join(f"{w:g}" for w in COMPARE_WIND_MPS)
             + " m/s"
         )
-        rows, hists = _comparison(cfg, scenario, echo)
+        cache: dict[Any, Any] = {}
+        rows, hists = _comparison(cfg, scenario, echo, cache)
+        echo(
+            "last metre (issue 17): each controller with the landing gear, ground effect and "
+            "Dryden turbulence on and off"
+        )
+        effects = effects_comparison(cfg, scenario, echo, cache)
         echo(f"wind sweep {SPEEDS[0]:g} ... {SPEEDS[-1]:g} m/s (flapping as configured)")
         sweep = {c: wind_sweep(cfg, scenario, c) for c in ("adaptive", "di", "pid")}
         for c, r in sweep.items():
@@ -366,7 +400,9 @@ def _run_locked(
     with RunFolder(out) as tmp:
         write_json(tmp / "summary.json", summary)
         write_json(tmp / "config.json", cfg.model_dump(mode="json"))
-        _write_trajectory_csv(tmp / "trajectory.csv", h, cfg.simulation.rate_hz)
+        _write_trajectory_csv(
+            tmp / "trajectory.csv", h, cfg.simulation.rate_hz, cfg.target.position_m[:2]
+        )
         for name, fig in figs.items():
             fig.savefig(tmp / "figures" / f"{name}.png", dpi=110)
         if rows is not None and hists is not None:
@@ -385,6 +421,18 @@ def _run_locked(
             fig.savefig(tmp / "figures" / "comparison.png", dpi=110)
         if sweep is not None:
             (tmp / "wind_sweep.md").write_text(_sweep_markdown(cfg, scenario, sweep))
+        if effects is not None:
+            (tmp / "last_metre.md").write_text(
+                f"# Last metre: effects on and off, scenario {scenario}, seed {cfg.seed}\n\n"
+                "Wind and blade flapping as configured; Dryden W20 = "
+                f"{W20_COMPARE_MPS:g} m/s (MIL-F-8785C light); ground effect Sanchez-Cuevas "
+                "(docs/quadrotor.md, Comparison with the last metre).\n\n"
+                + _markdown_table(effects)
+            )
+            with (tmp / "last_metre.csv").open("w", newline="") as fh:
+                w = csv.DictWriter(fh, fieldnames=list(effects[0].keys()))
+                w.writeheader()
+                w.writerows(effects)
     qplots.close_all()
     sm = summary
     echo(
@@ -402,7 +450,7 @@ def _run_locked(
         f"attitude RMS {_fmt(sm['attitude_rms_error_deg'], '.3f', 'deg')}, position RMS "
         f"{_fmt(sm['position_rms_error_m'], '.4f', 'm')}, rotor thrust {thrust}; "
         f"wall {sm['wall_time_s']:.2f} s (x{sm['real_time_factor']:.0f} real time, recording the "
-        "history; about 250x without, docs/quadrotor.md), "
+        "history; about 170x without, docs/quadrotor.md), "
         f"compile {sm['compile_time_s']:.1f} s"
     )
     echo(verdict_line(sm["success"], sm["criteria_detail"]))

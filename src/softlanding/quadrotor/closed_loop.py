@@ -72,8 +72,9 @@ STATUS = {
     4: "non_finite",
     5: "timeout",
     6: "tipped_over",
+    7: "deck_not_followed",
 }
-RUNNING, TOUCHDOWN, CRASH, UPSET, NONFINITE, TIMEOUT, TIPPED_OVER = range(7)
+RUNNING, TOUCHDOWN, CRASH, UPSET, NONFINITE, TIMEOUT, TIPPED_OVER, DECK_NOT_FOLLOWED = range(8)
 #: former name of ``UPSET`` (tilt beyond ``tilt_tipover`` in flight: an unrecoverable upset)
 TIPOVER = UPSET
 #: landing gear: a vehicle is settled when every foot carries load and its speed relative to the
@@ -105,6 +106,8 @@ class SimParams(NamedTuple):
     rad, event thresholds.  t_learn : s, metrics of the disturbance estimate start there.
     dryden : DrydenParams or None, Dryden turbulence (used when ``settings.turbulence ==
     "dryden"``).
+    deck_noise : (6,) or None, std of the deck motion sensor ``[heave m, roll rad, pitch rad,
+    heave' m/s, roll' rad/s, pitch' rad/s]`` (moving deck, ``settings.deck``).
     """
 
     plant: PlantParams
@@ -126,6 +129,7 @@ class SimParams(NamedTuple):
     tilt_tipover: jax.Array
     t_learn: jax.Array
     dryden: turbulence.DrydenParams | None = None
+    deck_noise: jax.Array | None = None
 
 
 class SimSettings(NamedTuple):
@@ -149,6 +153,13 @@ class SimSettings(NamedTuple):
     ``turbulence``: ``"gauss_markov"`` (first-order gusts of ``gust_sigma, gust_tau``) or
     ``"dryden"`` (MIL-F-8785C low-altitude Dryden filters of ``params.dryden``,
     :mod:`softlanding.quadrotor.turbulence`).
+
+    ``deck = True`` (moving deck, needs ``params.plant.ground``, ``params.deck_noise`` and
+    ``params.ctrl.deck``): the deck motion sensor is sampled every ``deck_every`` steps, the
+    touchdown values are relative to the surface (speed into it along its normal, tilt from its
+    normal; without the gear model, contact is the CoG reaching ``h_gear`` above the surface),
+    and a vehicle that strays more than ``ctrl.deck.max_error`` from the deck-tracking reference
+    before contact ends with ``deck_not_followed`` (:mod:`softlanding.quadrotor.deck_track`).
     """
 
     n_steps: int
@@ -161,6 +172,8 @@ class SimSettings(NamedTuple):
     diagnostics: bool = True
     gear: bool = False
     turbulence: str = "gauss_markov"
+    deck: bool = False
+    deck_every: int = 1
 
     def controller_settings(self) -> ControllerSettings:
         return ControllerSettings(
@@ -181,6 +194,7 @@ class _Metrics(NamedTuple):
     w_norm_max: jax.Array
     nees_sum: jax.Array
     max_tilt: jax.Array
+    deck_err: jax.Array  # m, largest |z - z_ref| while tracking the deck (0 without a deck)
 
 
 class SimOutput(NamedTuple):
@@ -244,8 +258,10 @@ def _noise_block(key: jax.Array, b: jax.Array, length: int, width: int = 18) -> 
 
 
 def _noise_width(st: SimSettings) -> int:
-    """Normals per step: 18 (sensors 12, gusts 3, process 3), + 2 for the Dryden filters."""
-    return 18 + (turbulence.N_NOISE - 3 if st.turbulence == "dryden" else 0)
+    """Normals per step: 18 (sensors 12, gusts 3, process 3), + 2 for the Dryden filters,
+    + 6 for the deck motion sensor (after the Dryden ones)."""
+    dryden = turbulence.N_NOISE - 3 if st.turbulence == "dryden" else 0
+    return 18 + dryden + (6 if st.deck else 0)
 
 
 def _measure(x: jax.Array, p: SimParams, k: jax.Array, n: jax.Array, st: SimSettings):
@@ -254,7 +270,15 @@ def _measure(x: jax.Array, p: SimParams, k: jax.Array, n: jax.Array, st: SimSett
     pos = x[POS] + p.gps_pos_noise * n[6:9]
     vel = x[VEL] + p.gps_vel_noise * n[9:12]
     ok = lambda every: (k % every == 0).astype(x.dtype)  # noqa: E731
-    meas = Measurement(att, gyro, pos, vel, ok(st.att_every), ok(st.gyro_every), ok(st.gps_every))
+    deck_m, deck_ok = None, None
+    if st.deck:
+        i0 = _noise_width(st) - 6
+        t = k * p.ctrl.dt
+        deck_full = deck.deck_state(t, p.plant.ground.surface) + p.deck_noise * n[i0 : i0 + 6]
+        deck_m, deck_ok = deck_full[jnp.array([0, 3])], ok(st.deck_every)
+    meas = Measurement(
+        att, gyro, pos, vel, ok(st.att_every), ok(st.gyro_every), ok(st.gps_every), deck_m, deck_ok
+    )
     return meas, n[12:15], n[15:18]
 
 
@@ -298,33 +322,47 @@ def _step_active(carry: _Carry, noise: jax.Array, p: SimParams, st: SimSettings)
     # events
     tilt = tilt_angle(x_new[ATT])
     finite = jnp.all(jnp.isfinite(x_new)) & jnp.all(jnp.isfinite(thrusts))
-    contact = x_new[2] <= p.h_gear
-    v_down = -x_new[5]
+    if st.deck:  # relative to the moving surface: height and speed along its normal
+        surf = p.plant.ground.surface
+        _, n_s, _, _ = deck.surface_pose(t + dt, surf)
+        contact = deck.height_below(x_new[None, POS], t + dt, surf)[0] <= p.h_gear
+        v_rel = x_new[VEL] - deck.point_velocity(x_new[None, POS], t + dt, surf)[0]
+        v_down = -jnp.sum(v_rel * n_s)
+        tilt_td = jnp.arccos(jnp.clip(jnp.sum(R_t(x_new[ATT])[:, 2] * n_s), -1.0, 1.0))
+    else:
+        contact = x_new[2] <= p.h_gear
+        v_down = -x_new[5]
+        tilt_td = tilt
     herr = jnp.sqrt(jnp.sum((x_new[:2] - p.ctrl.ref.target[:2]) ** 2))
-    crash = (v_down > p.v_crash) | (tilt > p.tilt_crash)
+    crash = (v_down > p.v_crash) | (tilt_td > p.tilt_crash)
+    airborne = jnp.where(tilt > p.tilt_tipover, UPSET, RUNNING)
+    deck_err = jnp.zeros(())
+    if st.deck:  # the deck moves faster than the vehicle can follow (quadrotor/deck_track.py)
+        tracking = info["deck_blend"] > 0.0
+        deck_err = jnp.where(tracking, jnp.abs(x[2] - info["pos_ref"][2]), 0.0)
+        lost = tracking & (deck_err > p.ctrl.deck.max_error)
+        airborne = jnp.where(lost & (airborne == RUNNING), DECK_NOT_FOLLOWED, airborne)
     status = jnp.where(
         ~finite,
         NONFINITE,
-        jnp.where(
-            contact,
-            jnp.where(crash, CRASH, TOUCHDOWN),
-            jnp.where(tilt > p.tilt_tipover, UPSET, RUNNING),
-        ),
+        jnp.where(contact, jnp.where(crash, CRASH, TOUCHDOWN), airborne),
     )
     gear = carry.gear
     if st.gear:
-        status, contact, gear, v_down = _gear_events(
-            x_new, t + dt, dt, p, carry, tilt, finite, herr, crash
+        status, contact, gear, v_down, tilt_rel = _gear_events(
+            x_new, t + dt, dt, p, carry, tilt, finite, herr, crash, airborne, st.deck
         )
+        if st.deck:
+            tilt_td = tilt_rel
         x_next = jnp.where(active & finite, x_new, x)
         contact = contact & ~touched  # the touchdown values are those of the first contact
     else:
-        x_frozen = x_new.at[2].set(jnp.maximum(x_new[2], p.h_gear))
+        x_frozen = x_new if st.deck else x_new.at[2].set(jnp.maximum(x_new[2], p.h_gear))
         x_next = jnp.where(active & finite, x_frozen, x)
     status = jnp.where(active, status, carry.status)
     if st.gear:
         gear = jnp.where(active, gear, carry.gear)
-    td = jnp.where(active & contact, jnp.array([herr, v_down, tilt]), carry.td)
+    td = jnp.where(active & contact, jnp.array([herr, v_down, tilt_td]), carry.td)
     t_end = jnp.where(active, t + dt, carry.t_end)
     # metrics while flying (before the first foot contact, with the gear model)
     m = carry.m
@@ -340,6 +378,7 @@ def _step_active(carry: _Carry, noise: jax.Array, p: SimParams, st: SimSettings)
         thrust_min=jnp.where(flying, jnp.minimum(m.thrust_min, jnp.min(f_act)), m.thrust_min),
         thrust_max=jnp.where(flying, jnp.maximum(m.thrust_max, jnp.max(f_act)), m.thrust_max),
         max_tilt=jnp.where(flying, jnp.maximum(m.max_tilt, tilt_angle(x[ATT])), m.max_tilt),
+        deck_err=jnp.where(flying, jnp.maximum(m.deck_err, deck_err), m.deck_err),
     )
     if st.diagnostics:
         # true d(X), eq. (1.3): plant Euler acceleration minus the controller's nominal model
@@ -384,11 +423,22 @@ def _step_active(carry: _Carry, noise: jax.Array, p: SimParams, st: SimSettings)
         "P_diag": info["P_diag"],
         "active": fa,
     }
+    if st.deck:
+        rec["deck"] = deck.deck_state(t, p.plant.ground.surface)
+        rec["deck_meas"] = meas.deck
+        rec["deck_est"] = info["deck_est"]
     return new, rec
 
 
-def _gear_events(x_new, t_new, dt, p: SimParams, carry: _Carry, tilt, finite, herr, crash):
-    """Status and landing-gear record after a step with the contact model (see SimSettings)."""
+def _gear_events(
+    x_new, t_new, dt, p: SimParams, carry: _Carry, tilt, finite, herr, crash, airborne,
+    on_deck=False,
+):  # fmt: skip
+    """Status and landing-gear record after a step with the contact model (see SimSettings).
+
+    ``airborne``: the status before any contact (running, upset, deck_not_followed). ``crash``
+    (the caller's, from the vertical speed and the tilt) judges the first contact; on a deck
+    (``on_deck``) the speed into the surface and the tilt from its normal do."""
     g = p.plant.ground
     gear = carry.gear
     touched = jnp.isfinite(gear[G_T_TD])
@@ -416,6 +466,8 @@ def _gear_events(x_new, t_new, dt, p: SimParams, carry: _Carry, tilt, finite, he
     still_t = jnp.where(now & still, gear[G_STILL] + dt, 0.0)
     settled = still_t >= SETTLE_TIME_S
     tipped = now & (tilt_rel > tip_angle)
+    if on_deck:
+        crash = (v_in > p.v_crash) | (tilt_rel > p.tilt_crash)
     td_code = jnp.where(first, jnp.where(crash, CRASH, TOUCHDOWN), gear[G_CODE])
     t_td = jnp.where(first, t_new, gear[G_T_TD])
     x_td = jnp.where(first, x_new[0], gear[G_X_TD])
@@ -448,12 +500,12 @@ def _gear_events(x_new, t_new, dt, p: SimParams, carry: _Carry, tilt, finite, he
             jnp.where(
                 settled | late,
                 td_int,
-                jnp.where(~now & (tilt > p.tilt_tipover), UPSET, RUNNING),
+                jnp.where(~now, airborne, RUNNING),
             ),
         ),
     )
     del herr
-    return status.astype(carry.status.dtype), first, new_gear, v_in
+    return status.astype(carry.status.dtype), first, new_gear, v_in, tilt_rel
 
 
 def _step(carry: _Carry, noise: jax.Array, p: SimParams, st: SimSettings):
@@ -484,8 +536,9 @@ def initial_carry(
     hover = p.plant.mass * p.plant.gravity / 4.0 * jnp.ones(4)
     z = jnp.zeros(())
     m = _Metrics(
-        z, z, z, z, jnp.zeros(3), jnp.zeros(3), jnp.array(jnp.inf), jnp.array(-jnp.inf), z, z, z, z
-    )
+        z, z, z, z, jnp.zeros(3), jnp.zeros(3), jnp.array(jnp.inf), jnp.array(-jnp.inf), z, z, z, z,
+        z,
+    )  # fmt: skip
     nan = jnp.nan
     gear = jnp.array([nan, 0.0, 0.0, 0.0, nan, nan, nan, 0.0, 0.0, 0.0, 0.0])
     gust = jnp.zeros(3)
@@ -549,6 +602,8 @@ def simulate(params: SimParams, key: jax.Array, settings: SimSettings) -> SimOut
         status = jnp.where((carry.status == RUNNING) & touched, carry.gear[G_CODE], status)
         status = status.astype(carry.status.dtype)
     metrics = carry.m
+    if not settings.deck:  # no deck: no tracking error (NaN, not a 0 that reads as perfect)
+        metrics = metrics._replace(deck_err=jnp.asarray(jnp.nan))
     if not settings.diagnostics:  # not computed: NaN, never zeros that look like results
         nan = jnp.asarray(jnp.nan)
         metrics = metrics._replace(
@@ -587,7 +642,10 @@ def outcomes(out: SimOutput) -> dict[str, Any]:
     ``attitude_rms_error_deg`` (roll, pitch, yaw together), ``disturbance_rms_error`` (3,)
     [rad/s^2] network vs truth after ``t_learn``, ``disturbance_ekf_rms_error`` (3,),
     ``rotor_thrust_min_N``, ``rotor_thrust_max_N``, ``saturation_fraction``,
-    ``max_abs_weight``, ``mean_nees``, ``max_tilt_deg``, ``sim_time_s``.
+    ``max_abs_weight``, ``mean_nees``, ``max_tilt_deg``, ``sim_time_s``,
+    ``deck_tracking_error_max_m`` (largest height error from the deck-tracking reference before
+    contact; NaN off the deck scenario). On a deck the touchdown speed and tilt are relative to
+    the deck (speed into it along its normal, tilt from its normal).
 
     Landing gear (NaN without the contact model): ``contact_speed_mps`` (CoG speed into the
     surface at the first foot contact, relative to the surface), ``bounce_height_m`` (highest
@@ -614,6 +672,7 @@ def outcomes(out: SimOutput) -> dict[str, Any]:
         "mean_nees": m.nees_sum / n,
         "max_tilt_deg": jnp.degrees(m.max_tilt),
         "sim_time_s": out.t_end,
+        "deck_tracking_error_max_m": m.deck_err,
         **_gear_outcomes(out),
     }
 

@@ -16,11 +16,12 @@ from pydantic import Field, field_validator, model_validator
 
 from softlanding.core.errors import InputError
 from softlanding.io.config import StrictModel
+from softlanding.quadrotor import deck as dk
 from softlanding.quadrotor import turbulence as tb
 from softlanding.quadrotor import vehicle as veh
 from softlanding.quadrotor.closed_loop import NONFINITE, SimParams, SimSettings
 from softlanding.quadrotor.ground import sanchez_cuevas
-from softlanding.quadrotor.scenarios import LANDING, SPIRAL, build_case
+from softlanding.quadrotor.scenarios import DECK_DURATION_S, LANDING, SPIRAL, build_case
 
 Vec3 = tuple[float, float, float]
 PosFloat = Annotated[float, Field(gt=0.0)]
@@ -236,6 +237,95 @@ class TurbulenceSection(StrictModel):
     )
 
 
+#: one deck motion component ``[amplitude, period s, phase rad]``
+DeckComponent = tuple[
+    Annotated[float, Field(ge=0.0)],
+    Annotated[float, Field(ge=0.5, le=120.0)],
+    Annotated[float, Field(ge=-10.0, le=10.0)],
+]
+
+
+class DeckSection(StrictModel):
+    """Moving deck of ``--scenario deck`` (quadrotor/deck.py, quadrotor/deck_track.py).
+
+    The deck centre sits under the target (``target.position_m`` x, y), at rest at z = 0;
+    ``target.position_m[2]`` is the CoG height above it at contact."""
+
+    motion: Literal["sea_state_4", "sea_state_6", "small_vessel", "custom"] = Field(
+        "sea_state_4",
+        description="a named deck motion (quadrotor/deck.py: carrier deck in sea state 4 or 6, "
+        "a small vessel) or 'custom' (the heave, roll and pitch lists)",
+    )
+    heave: list[DeckComponent] | None = Field(
+        None,
+        max_length=dk.N_COMPONENTS,
+        description="custom: up to 3 [amplitude m (<= 5), period s (0.5 ... 120), phase rad]",
+    )
+    roll: list[DeckComponent] | None = Field(
+        None,
+        max_length=dk.N_COMPONENTS,
+        description="custom: up to 3 [amplitude deg (<= 20), period s, phase rad]",
+    )
+    pitch: list[DeckComponent] | None = Field(
+        None,
+        max_length=dk.N_COMPONENTS,
+        description="custom: up to 3 [amplitude deg (<= 20), period s, phase rad]",
+    )
+    size_m: float = Field(2.0, gt=0.0, le=50.0, description="side of the square deck, m")
+    heave_noise_m: float = Field(0.02, ge=0.0, le=1.0)
+    heave_rate_noise_mps: float = Field(0.02, ge=0.0, le=1.0)
+    angle_noise_deg: float = Field(0.1, ge=0.0, le=5.0)
+    angle_rate_noise_degps: float = Field(0.2, ge=0.0, le=10.0)
+    sensor_rate_hz: float | None = Field(None, gt=0.0, description="None = every control step")
+    prediction_s: float = Field(
+        0.1, ge=0.0, le=2.0, description="the reference tracks the deck this far ahead, s"
+    )
+    track_height_m: float = Field(
+        3.0,
+        ge=0.5,
+        le=20.0,
+        description="tracking of the deck's heave blends in from this height above touchdown, m",
+    )
+    max_tracking_error_m: float = Field(
+        0.3,
+        ge=0.01,
+        le=5.0,
+        description="height error from the deck-tracking reference that ends the run with "
+        "status deck_not_followed, m",
+    )
+    jerk_psd: float = Field(
+        1.0, gt=0.0, le=1.0e4, description="heave estimator's white-jerk density, m^2/s^5"
+    )
+
+    @model_validator(mode="after")
+    def _custom_lists(self) -> DeckSection:
+        given = [n for n in ("heave", "roll", "pitch") if getattr(self, n) is not None]
+        if self.motion != "custom" and given:
+            raise ValueError(
+                f"deck.{given[0]} is used only with deck.motion = 'custom' (got motion = "
+                f"'{self.motion}')"
+            )
+        for name, cap in (("heave", 5.0), ("roll", 20.0), ("pitch", 20.0)):
+            for i, c in enumerate(getattr(self, name) or []):
+                if c[0] > cap:
+                    unit = "m" if name == "heave" else "deg"
+                    raise ValueError(
+                        f"deck.{name}[{i}] amplitude {c[0]:g} {unit} must be <= {cap:g} {unit}"
+                    )
+        return self
+
+    def components(self) -> tuple[list, list, list]:
+        """``(heave, roll, pitch)`` components; heave in m, roll and pitch in deg."""
+        if self.motion != "custom":
+            return dk.DECK_MOTIONS[self.motion]
+        return (list(self.heave or []), list(self.roll or []), list(self.pitch or []))
+
+    def surface(self, target_m: tuple[float, float, float]) -> dk.SurfaceParams:
+        heave, roll, pitch = self.components()
+        rad = lambda cs: [(math.radians(a), T, ph) for a, T, ph in cs]  # noqa: E731
+        return dk.make_surface((target_m[0], target_m[1], 0.0), heave, rad(roll), rad(pitch))
+
+
 class SensorsSection(StrictModel):
     """White-noise standard deviations and sample rates (None = every control step)."""
 
@@ -276,10 +366,14 @@ class QuadrotorConfig(StrictModel):
     ground_effect: GroundEffectSection = GroundEffectSection()
     landing_gear: LandingGearSection = LandingGearSection()
     turbulence: TurbulenceSection = TurbulenceSection()
+    deck: DeckSection = DeckSection()
 
 
 #: s, default landing horizon with ground effect or landing gear on (20 s otherwise)
 LANDING_LAST_METRE_DURATION_S = 30.0
+#: s, default spiral horizon with ground effect or landing gear on (30 s otherwise; the
+#: reference reaches the ground at 26 s and the ground cushion delays touchdown by ~5-6 s)
+SPIRAL_LAST_METRE_DURATION_S = 40.0
 
 #: Largest decimation (control steps per sample) of a sensor or the history: the step counter
 #: and ``k % every`` are int32 in the compiled loop. ``check_config`` bounds every decimation by
@@ -314,9 +408,14 @@ def flight_steps(cfg: QuadrotorConfig, scenario: str = "landing") -> tuple[float
     control steps of the flight, as :func:`~softlanding.quadrotor.scenarios.build_case` counts."""
     s = cfg.simulation
     default = (SPIRAL if scenario == "spiral" else LANDING)["duration"]
-    if scenario == "landing" and (cfg.ground_effect.model != "none" or cfg.landing_gear.enabled):
+    last_metre = cfg.ground_effect.model != "none" or cfg.landing_gear.enabled
+    if scenario == "deck":
+        default = DECK_DURATION_S
+    elif scenario == "landing" and last_metre:
         # the ground cushion delays the touchdown by ~5 s, and the gear runs on until settled
         default = LANDING_LAST_METRE_DURATION_S
+    elif scenario == "spiral" and last_metre:
+        default = SPIRAL_LAST_METRE_DURATION_S
     duration = default if s.duration_s is None else s.duration_s
     return duration, round(duration * s.rate_hz)
 
@@ -378,6 +477,16 @@ def check_config(cfg: QuadrotorConfig, scenario: str = "landing") -> None:
     z0 = cfg.initial.position_m[2] + cfg.initial.position_error_m[2]
     if z0 <= cfg.target.position_m[2]:
         raise InputError("initial.position_m[2]", "must be above target.position_m[2]", got=z0)
+    if scenario == "deck":
+        heave = sum(c[0] for c in cfg.deck.components()[0])
+        clear = z0 - cfg.target.position_m[2]
+        if clear <= heave:
+            raise InputError(
+                "initial.position_m[2]",
+                f"must start more than the deck's largest heave ({heave:.3g} m, the sum of its "
+                "amplitudes) above the touchdown height target.position_m[2]",
+                got=z0,
+            )
     v = cfg.vehicle
     if 4.0 * v.thrust_max_N <= 1.1 * v.mass_kg * veh.G:
         raise InputError(
@@ -432,6 +541,8 @@ def check_config(cfg: QuadrotorConfig, scenario: str = "landing") -> None:
         (f"sensors.{key}", getattr(cfg.sensors, key), "a sample", n)
         for key in ("attitude_rate_hz", "gyro_rate_hz", "gps_rate_hz")
     ]
+    if scenario == "deck":
+        rates.append(("deck.sensor_rate_hz", cfg.deck.sensor_rate_hz, "a sample", n))
     rates.append(("simulation.record_rate_hz", rec, "the history keeps a sample", n // 2))
     for field, r, what, k_ok in rates:
         if r is None:
@@ -458,8 +569,10 @@ def build_from_config(
     *,
     blade_flapping: bool | None = None,
     record: bool = True,
+    ground_effect_always: bool = False,
 ) -> tuple[SimParams, SimSettings]:
-    """Turn a validated config into ``(SimParams, SimSettings)``."""
+    """Turn a validated config into ``(SimParams, SimSettings)`` (``ground_effect_always``:
+    see :func:`~softlanding.quadrotor.scenarios.build_case`)."""
     s = cfg.simulation
     rec = max(1, round(s.rate_hz / s.record_rate_hz)) if record else 0
     d, sn, a = cfg.disturbance, cfg.sensors, cfg.adaptation
@@ -510,6 +623,7 @@ def build_from_config(
         rotor_radius_m=cfg.ground_effect.rotor_radius_m,
         ground_effect_z_min_ratio=cfg.ground_effect.z_min_ratio,
         ground_effect_k_b=cfg.ground_effect.body_lift_coefficient,
+        ground_effect_always=ground_effect_always,
         landing_gear=cfg.landing_gear.enabled,
         foot_radius_m=cfg.landing_gear.foot_radius_m,
         leg_stiffness_N_per_m=cfg.landing_gear.leg_stiffness_N_per_m,
@@ -518,6 +632,7 @@ def build_from_config(
         turbulence=cfg.turbulence.model,
         dryden_w20_mps=cfg.turbulence.w20_mps,
         dryden_v_min_mps=cfg.turbulence.v_min_mps,
+        **_deck_kwargs(cfg, scenario),
         record_every=rec,
         controller_overrides={
             "gamma": a.gamma,
@@ -529,9 +644,48 @@ def build_from_config(
     )
 
 
-def criteria_detail(o: dict[str, Any], thrust_max: float) -> dict[str, dict[str, Any]]:
+def _deck_kwargs(cfg: QuadrotorConfig, scenario: str) -> dict[str, Any]:
+    """The deck keywords of :func:`~softlanding.quadrotor.scenarios.build_case` (none off the
+    deck scenario)."""
+    if scenario != "deck":
+        return {}
+    d = cfg.deck
+    return {
+        "surface": d.surface(cfg.target.position_m),
+        "deck_sensor_noise": (
+            d.heave_noise_m,
+            d.angle_noise_deg,
+            d.angle_noise_deg,
+            d.heave_rate_noise_mps,
+            d.angle_rate_noise_degps,
+            d.angle_rate_noise_degps,
+        ),  # fmt: skip
+        "deck_sensor_rate_hz": d.sensor_rate_hz,
+        "deck_tracking": {
+            "jerk_psd": d.jerk_psd,
+            "heave_noise_m": d.heave_noise_m,
+            "heave_rate_noise_mps": d.heave_rate_noise_mps,
+            "horizon_s": d.prediction_s,
+            "track_height_m": d.track_height_m,
+            "max_error_m": d.max_tracking_error_m,
+        },
+    }
+
+
+#: deck landing criteria (issue 17): speed into the deck and tilt from its normal at contact
+DECK_SPEED_MAX_MPS = 0.3
+DECK_TILT_MAX_DEG = 5.0
+
+
+def criteria_detail(
+    o: dict[str, Any], thrust_max: float, scenario: str = "landing"
+) -> dict[str, dict[str, Any]]:
     """Landing criteria of the issue with their values and limits (``summary.json``'s
     ``criteria_detail``, see :mod:`softlanding.io.verdict`).
+
+    ``scenario = "deck"``: the touchdown speed and tilt are relative to the deck (speed into it
+    along its normal, tilt from its normal) and the limits are those of the deck landing,
+    0.3 m/s and 5 deg; the horizontal error is from the deck centre.
 
     ``touchdown`` has no value or limit; ``thrust_within_limits`` shows the largest rotor
     thrust against ``T_max`` (and also requires the smallest to be >= 0 N). A non-finite value
@@ -545,13 +699,20 @@ def criteria_detail(o: dict[str, Any], thrust_max: float) -> dict[str, dict[str,
 
     nonfinite = int(o["status"]) == NONFINITE
     t_min, t_max = num("rotor_thrust_min_N"), num("rotor_thrust_max_N")
+    v_td, tilt_td = num("touchdown_vertical_speed_mps"), num("touchdown_tilt_deg")
     rows: dict[str, tuple[float | None, float | None, str, bool]] = {
-        "touchdown": (None, None, "-", int(o["status"]) == 1),
-        "vertical_speed_le_0.2": (num("touchdown_vertical_speed_mps"), 0.2, "m/s", False),
-        "horizontal_error_le_0.05": (num("touchdown_position_error_m"), 0.05, "m", False),
-        "tilt_le_5deg": (num("touchdown_tilt_deg"), 5.0, "deg", False),
-        "thrust_within_limits": (t_max, float(thrust_max), "N", False),
+        "touchdown": (None, None, "-", int(o["status"]) == 1)
     }
+    if scenario == "deck":
+        rows["relative_vertical_speed_le_0.3"] = (v_td, DECK_SPEED_MAX_MPS, "m/s", False)
+    else:
+        rows["vertical_speed_le_0.2"] = (v_td, 0.2, "m/s", False)
+    rows["horizontal_error_le_0.05"] = (num("touchdown_position_error_m"), 0.05, "m", False)
+    if scenario == "deck":
+        rows["relative_tilt_le_5deg"] = (tilt_td, DECK_TILT_MAX_DEG, "deg", False)
+    else:
+        rows["tilt_le_5deg"] = (tilt_td, 5.0, "deg", False)
+    rows["thrust_within_limits"] = (t_max, float(thrust_max), "N", False)
     out: dict[str, dict[str, Any]] = {}
     for name, (value, limit, unit, ok) in rows.items():
         if name == "thrust_within_limits":
@@ -568,21 +729,27 @@ def criteria_detail(o: dict[str, Any], thrust_max: float) -> dict[str, dict[str,
     settled = o.get("settled")
     if settled is not None and math.isfinite(float(settled)):  # landing gear on
         out["settled"] = {
-            "value": None, "limit": None, "unit": "-",
+            "value": None,
+            "limit": None,
+            "unit": "-",
             "pass": bool(float(settled) > 0.5 and not nonfinite),
         }
         out["not_tipped_over"] = {
-            "value": None, "limit": None, "unit": "-",
+            "value": None,
+            "limit": None,
+            "unit": "-",
             "pass": bool(float(o["tipped_over"]) < 0.5 and not nonfinite),
         }
     return out
 
 
-def success_criteria(o: dict[str, Any], thrust_max: float) -> dict[str, bool]:
+def success_criteria(
+    o: dict[str, Any], thrust_max: float, scenario: str = "landing"
+) -> dict[str, bool]:
     """Landing criteria of the issue (touchdown, v <= 0.2 m/s, 5 cm, 5 deg, thrust limits):
     name -> passed (:func:`criteria_detail` gives the values and limits).
 
     Every criterion of a run that ended non-finite is false: its metrics stop at the last
     finite state and do not describe the flight.
     """
-    return {k: d["pass"] for k, d in criteria_detail(o, thrust_max).items()}
+    return {k: d["pass"] for k, d in criteria_detail(o, thrust_max, scenario).items()}

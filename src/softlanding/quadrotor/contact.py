@@ -98,9 +98,10 @@ class ContactState(NamedTuple):
     moment: jax.Array
 
 
-def points_and_velocities(x_pos, x_vel, eul, eul_rate, body_pts):
-    """Inertial positions and velocities of body-fixed points ``body_pts`` (N, 3)."""
-    R = R_t(eul)
+def points_and_velocities(x_pos, x_vel, eul, eul_rate, body_pts, R=None):
+    """Inertial positions and velocities of body-fixed points ``body_pts`` (N, 3); ``R`` =
+    ``R_t(eul)`` when the caller has it."""
+    R = R_t(eul) if R is None else R
     arm = body_pts @ R.T
     om = mv(R, mv(R_r(eul), eul_rate))
     return x_pos + arm, x_vel + jnp.cross(om, arm), R
@@ -113,11 +114,14 @@ def contact(
     eul: jax.Array,
     eul_rate: jax.Array,
     gp: GearParams,
-    sp: deck.SurfaceParams,
+    sp: deck.Surface,
+    pose: tuple | None = None,
+    R: jax.Array | None = None,
 ) -> ContactState:
-    """Leg forces at time ``t`` for the rigid-body state (see module docstring)."""
-    p, v, R = points_and_velocities(pos, vel, eul, eul_rate, gp.feet)
-    c, n, c_dot, om_s = deck.surface_pose(t, sp)
+    """Leg forces at time ``t`` for the rigid-body state (see module docstring); ``pose`` =
+    :func:`~softlanding.quadrotor.deck.surface_pose` at ``t`` when the caller has it."""
+    p, v, R = points_and_velocities(pos, vel, eul, eul_rate, gp.feet, R)
+    c, n, c_dot, om_s = deck.surface_pose(t, sp) if pose is None else pose
     gap = (p - c) @ n
     v_rel = v - (c_dot + jnp.cross(om_s, p - c))
     vn = v_rel @ n

@@ -51,7 +51,7 @@ from softlanding.core.lqr import lqr
 from softlanding.core.rotations import R_r, R_r_dot
 from softlanding.core.runtime import require_x64
 from softlanding.core.smalllinalg import mv
-from softlanding.quadrotor import ekf, rbf
+from softlanding.quadrotor import deck_track, ekf, rbf
 from softlanding.quadrotor.plant import allocation_matrix, euler_accel
 from softlanding.quadrotor.reference import RefParams, ref_state
 
@@ -107,6 +107,7 @@ class ControllerParams(NamedTuple):
     ekf: ekf.EKFParams
     p0_diag: jax.Array
     ref: RefParams
+    deck: deck_track.DeckTrackParams | None = None
 
 
 class Measurement(NamedTuple):
@@ -117,7 +118,8 @@ class Measurement(NamedTuple):
     so it never reaches the EKF, the observer or the networks.
 
     att : (3,) rad, Euler 1-2-3.  gyro : (3,) rad/s, body rates.  pos : (3,) m, vel : (3,) m/s,
-    GPS, inertial.
+    GPS, inertial. deck : (2,) ``[m, m/s]`` heave and heave rate of the deck centre (moving
+    deck only, :mod:`softlanding.quadrotor.deck_track`; None = no deck sensor), ``deck_ok``.
     """
 
     att: jax.Array
@@ -127,6 +129,8 @@ class Measurement(NamedTuple):
     att_ok: jax.Array
     gyro_ok: jax.Array
     gps_ok: jax.Array
+    deck: jax.Array | None = None
+    deck_ok: jax.Array | None = None
 
 
 class ControllerState(NamedTuple):
@@ -134,7 +138,8 @@ class ControllerState(NamedTuple):
     ``G_prev``: last ``dPhi/dz``; ``rate_prev``: last EKF rates; ``tau_prev``: last achieved
     torque; ``filt``: command filter ``[eul_c, eul_c']``; ``int_pos, int_att``: PID integrators;
     ``pos, vel``: held GPS; ``resid``: low-passed ``d_est - d_hat`` (robust rule);
-    ``started``: 0 before the first step."""
+    ``started``: 0 before the first step; ``deck``: deck heave estimator (moving deck only,
+    :func:`softlanding.quadrotor.deck_track.init_state`), None otherwise."""
 
     x_est: jax.Array
     P: jax.Array
@@ -150,6 +155,7 @@ class ControllerState(NamedTuple):
     vel: jax.Array
     resid: jax.Array
     started: jax.Array
+    deck: jax.Array | None = None
 
 
 def _pd_gain(q: tuple[float, float], r: float) -> np.ndarray:
@@ -201,6 +207,7 @@ def make_controller_params(
     att_noise_rad: float = 0.0087,
     gyro_noise_radps: float = 0.02,
     q_acc: float = 50.0,
+    deck: deck_track.DeckTrackParams | None = None,
 ) -> ControllerParams:
     """Build :class:`ControllerParams`; LQR gains come from :func:`softlanding.core.lqr.lqr`.
 
@@ -210,7 +217,8 @@ def make_controller_params(
     rotor drag arm ``kappa`` is ~40x smaller than the arm (yaw torque is expensive). The RBF
     input is ``z = [vx, vy, phi_dot, theta_dot]`` (GPS velocity, EKF rates), scaled by
     ``rbf_scale``, with ``rbf_levels**4`` centres on a grid over ``[-1, 1]^4``. Needs float64
-    (:func:`softlanding.configure`).
+    (:func:`softlanding.configure`). ``deck`` (moving deck only) makes the outer loop track the
+    deck's predicted heave (:mod:`softlanding.quadrotor.deck_track`).
     """
     require_x64("softlanding.quadrotor.controller.make_controller_params")
     centers = rbf.grid_centers(rbf_levels, 4)
@@ -258,6 +266,7 @@ def make_controller_params(
         ekf=ep,
         p0_diag=f(p0),
         ref=ref,
+        deck=deck,
     )
 
 
@@ -283,6 +292,7 @@ def init_state(
         vel=vel0,
         resid=zero3,
         started=jnp.zeros(()),
+        deck=None if cp.deck is None else deck_track.init_state(cp.deck),
     )
 
 
@@ -406,7 +416,15 @@ def controller_step(
     pos = jnp.where(gps_ok, meas.pos, state.pos)
     vel = jnp.where(gps_ok, meas.vel, state.vel)
     # 3. outer loop
-    p_ref, v_ref, a_ref = ref_state(t, cp.ref)
+    deck_s = state.deck
+    if cp.deck is not None:  # moving deck: track its predicted heave (quadrotor/deck_track.py)
+        z_deck = jnp.full(2, jnp.nan) if meas.deck is None else meas.deck
+        ok_deck = jnp.zeros(()) if meas.deck_ok is None else meas.deck_ok
+        deck_s = deck_track.step(state.deck, z_deck, ok_deck, cp.deck)
+        p_ref, v_ref, a_ref, deck_b = deck_track.reference(t, cp.ref, deck_s, cp.deck)
+    else:
+        p_ref, v_ref, a_ref = ref_state(t, cp.ref)
+        deck_b = jnp.zeros(())
     e_pos, e_vel = pos - p_ref, vel - v_ref
     kp, ki, kd = cp.k_pid_pos if settings.controller == "pid" else cp.k_pos
     int_pos = jnp.clip(state.int_pos + dt * e_pos, -cp.int_pos_max, cp.int_pos_max)
@@ -480,6 +498,7 @@ def controller_step(
         vel=vel,
         resid=resid,
         started=jnp.ones(()),
+        deck=deck_s,
     )
     # 7. finite-output guard (see :func:`_guard`): thrusts in [0, T_max], a finite state
     thrusts, new_state, fallback = _guard(cp, thrusts, F, new_state, meas)
@@ -501,6 +520,8 @@ def controller_step(
         "tau_achieved": tau_ach,
         "e_obs": e_obs,
         "fallback": fallback,
+        "deck_blend": deck_b,
+        "deck_est": jnp.zeros(3) if deck_s is None else deck_s[:3],
     }
     return thrusts, new_state, info
 
@@ -545,8 +566,8 @@ def _guard(
     # this fresh value only has to be finite and close near level flight)
     rate = jnp.clip(mv(R_r(att).T, gyro), -100.0, 100.0)
     fresh = init_state(cp, att, rate, pos, vel)._replace(started=state.started)
-    oks = [_all_finite(a) for a in state]
+    oks = [jnp.asarray(True) if a is None else _all_finite(a) for a in state]
     pairs = zip(oks, state, fresh, strict=True)
-    fixed = ControllerState(*[jnp.where(ok, a, b) for ok, a, b in pairs])
+    fixed = ControllerState(*[a if a is None else jnp.where(ok, a, b) for ok, a, b in pairs])
     all_ok = thr_ok & jnp.all(jnp.stack(oks))
     return out, fixed, jnp.where(all_ok, 0.0, 1.0)

@@ -6,7 +6,18 @@ up) with unit normal ``n(t) = R_t([roll(t), pitch(t), 0]) e3`` (Euler 1-2-3 of
 
     heave(t) = sum_k A_k sin(2 pi t / T_k + phi_k)       [m]     (same form for roll, pitch [rad])
 
-A deck with every amplitude 0 is the fixed ground at height ``z0``. The plant's contact model
+A deck with every amplitude 0 is the fixed ground at height ``z0``.
+
+Deck motions used as defaults and in the tests (:data:`DECK_MOTIONS`; docs/assumptions.md):
+
+* ``"sea_state_4"``, ``"sea_state_6"``: a carrier deck in sea states 4 and 6, the single-
+  frequency amplitudes of Table 2 of "A L1 adaptive control scheme for UAV carrier landing using
+  nonlinear dynamic inversion" (Int. J. Aerospace Eng. 2019, 6917393): heave 2.2274 / 5.3528 ft
+  at 0.3491 rad/s, roll 0.6223 / 1.4425 deg at 0.2856 rad/s, pitch 0.5162 / 1.2374 deg at
+  0.5236 rad/s (periods 18.0, 22.0 and 12.0 s);
+* ``"small_vessel"``: our order-of-magnitude choice for a small boat, faster and steeper than a
+  carrier (heave 0.3 m at 5 s plus 0.1 m at 3.1 s, roll 3 deg at 6 s, pitch 2 deg at 4 s); no
+  source, stated as such. The plant's contact model
 (:mod:`softlanding.quadrotor.contact`) and ground effect (:mod:`softlanding.quadrotor.ground`)
 read the surface through :func:`surface_pose` and :func:`height_below`; nothing else knows
 whether it moves.
@@ -14,10 +25,12 @@ whether it moves.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from softlanding.core.rotations import R_r, R_t
 from softlanding.core.smalllinalg import mv
@@ -39,15 +52,74 @@ class SurfaceParams(NamedTuple):
     phase: jax.Array
 
 
-def flat_ground(z0: float = 0.0) -> SurfaceParams:
+class FlatGround(NamedTuple):
+    """A fixed, level surface: ``centre`` (3,) m, its height is ``centre[2]``.
+
+    The functions below take it wherever they take :class:`SurfaceParams` and, knowing
+    statically that it does not move, skip the motion terms (no sines per call: the contact
+    and ground-effect models call them in every RK4 stage)."""
+
+    centre: jax.Array
+
+
+#: a landing surface: the moving deck or the fixed ground
+Surface = SurfaceParams | FlatGround
+
+
+def flat_ground(z0: float = 0.0) -> FlatGround:
     """A fixed, level ground at height ``z0`` [m]."""
-    k = N_COMPONENTS
-    return SurfaceParams(
-        centre=jnp.array([0.0, 0.0, z0]),
-        amp=jnp.zeros((3, k)),
-        period=jnp.ones((3, k)),
-        phase=jnp.zeros((3, k)),
-    )
+    return FlatGround(centre=jnp.array([0.0, 0.0, z0]))
+
+
+def make_surface(
+    centre: tuple[float, float, float],
+    heave: list[tuple[float, float, float]] | tuple = (),
+    roll: list[tuple[float, float, float]] | tuple = (),
+    pitch: list[tuple[float, float, float]] | tuple = (),
+) -> SurfaceParams:
+    """Surface from up to :data:`N_COMPONENTS` ``(amplitude, period s, phase rad)`` per motion;
+    heave amplitudes in m, roll and pitch in rad. Missing components are zero."""
+    amp = np.zeros((3, N_COMPONENTS))
+    per = np.ones((3, N_COMPONENTS))
+    pha = np.zeros((3, N_COMPONENTS))
+    for i, comps in enumerate((heave, roll, pitch)):
+        if len(comps) > N_COMPONENTS:
+            raise ValueError(f"at most {N_COMPONENTS} components per motion")
+        for k, (a, T, ph) in enumerate(comps):
+            if not T > 0.0:
+                raise ValueError("deck motion periods must be > 0 s")
+            amp[i, k], per[i, k], pha[i, k] = a, T, ph
+    f = jnp.asarray
+    return SurfaceParams(f(np.asarray(centre, float)), f(amp), f(per), f(pha))
+
+
+_FT = 0.3048  # m per ft
+#: named deck motions: ``(heave, roll, pitch)`` components ``(amplitude, period s, phase rad)``,
+#: heave in m, roll and pitch in deg (module docstring gives the sources)
+DECK_MOTIONS: dict[str, tuple[list, list, list]] = {
+    "sea_state_4": (
+        [(2.2274 * _FT, 2 * math.pi / 0.3491, 0.0)],
+        [(0.6223, 2 * math.pi / 0.2856, 0.0)],
+        [(0.5162, 2 * math.pi / 0.5236, 0.0)],
+    ),
+    "sea_state_6": (
+        [(5.3528 * _FT, 2 * math.pi / 0.3491, 0.0)],
+        [(1.4425, 2 * math.pi / 0.2856, 0.0)],
+        [(1.2374, 2 * math.pi / 0.5236, 0.0)],
+    ),
+    "small_vessel": (
+        [(0.3, 5.0, 0.0), (0.1, 3.1, 1.0)],
+        [(3.0, 6.0, 0.5)],
+        [(2.0, 4.0, 2.0)],
+    ),
+}
+
+
+def named_surface(name: str, centre: tuple[float, float, float]) -> SurfaceParams:
+    """A deck of :data:`DECK_MOTIONS` centred at ``centre`` [m]."""
+    heave, roll, pitch = DECK_MOTIONS[name]
+    rad = lambda cs: [(math.radians(a), T, p) for a, T, p in cs]  # noqa: E731
+    return make_surface(centre, heave, rad(roll), rad(pitch))
 
 
 def motion(t: jax.Array, sp: SurfaceParams) -> tuple[jax.Array, jax.Array, jax.Array]:
@@ -61,9 +133,12 @@ def motion(t: jax.Array, sp: SurfaceParams) -> tuple[jax.Array, jax.Array, jax.A
     return q, qd, qdd
 
 
-def surface_pose(t: jax.Array, sp: SurfaceParams):
+def surface_pose(t: jax.Array, sp: Surface):
     """Deck centre ``c`` (3,), normal ``n`` (3,), centre velocity (3,) and angular velocity
     ``omega`` (3,, inertial) [rad/s] at ``t``."""
+    if isinstance(sp, FlatGround):
+        z = jnp.zeros(3, sp.centre.dtype)
+        return sp.centre, jnp.array([0.0, 0.0, 1.0], sp.centre.dtype), z, z
     q, qd, _ = motion(t, sp)
     eul = jnp.array([q[1], q[2], 0.0])
     eul_dot = jnp.array([qd[1], qd[2], 0.0])
@@ -74,19 +149,26 @@ def surface_pose(t: jax.Array, sp: SurfaceParams):
     return c, R[:, 2], c_dot, omega
 
 
-def height_below(p: jax.Array, t: jax.Array, sp: SurfaceParams) -> jax.Array:
-    """Signed distance [m] of points ``p`` (N, 3) above the surface plane along its normal."""
-    c, n, _, _ = surface_pose(t, sp)
+def height_below(p: jax.Array, t: jax.Array, sp: Surface, pose=None) -> jax.Array:
+    """Signed distance [m] of points ``p`` (N, 3) above the surface plane along its normal
+    (``pose`` = :func:`surface_pose` at ``t``, when the caller has it)."""
+    if isinstance(sp, FlatGround):
+        return p[:, 2] - sp.centre[2]
+    c, n, _, _ = surface_pose(t, sp) if pose is None else pose
     return (p - c) @ n
 
 
-def point_velocity(p: jax.Array, t: jax.Array, sp: SurfaceParams) -> jax.Array:
+def point_velocity(p: jax.Array, t: jax.Array, sp: Surface) -> jax.Array:
     """Velocity [m/s] of the deck's material points at ``p`` (N, 3)."""
+    if isinstance(sp, FlatGround):
+        return jnp.zeros_like(p)
     c, _, c_dot, omega = surface_pose(t, sp)
     return c_dot + jnp.cross(omega, p - c)
 
 
-def deck_state(t: jax.Array, sp: SurfaceParams) -> jax.Array:
+def deck_state(t: jax.Array, sp: Surface) -> jax.Array:
     """``[heave, roll, pitch, heave', roll', pitch']`` (6,) at ``t`` (what a deck sensor sees)."""
+    if isinstance(sp, FlatGround):
+        return jnp.zeros(6, sp.centre.dtype)
     q, qd, _ = motion(t, sp)
     return jnp.concatenate([q, qd])

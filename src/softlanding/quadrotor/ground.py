@@ -85,12 +85,16 @@ def sanchez_cuevas(
     r2 = radius * radius
     z2 = 4.0 * z * z
     q = radius / (4.0 * z)
+
+    def p15(a):  # a**1.5 as a sqrt (a hardware instruction; pow is exp(1.5 log a))
+        return a * jnp.sqrt(a)
+
     den = (
         1.0
         - q * q
-        - r2 * z / (d * d + z2) ** 1.5
-        - 0.5 * r2 * z / (2.0 * d * d + z2) ** 1.5
-        - 2.0 * r2 * k_b * z / (b * b + z2) ** 1.5
+        - r2 * z / p15(d * d + z2)
+        - 0.5 * r2 * z / p15(2.0 * d * d + z2)
+        - 2.0 * r2 * k_b * z / p15(b * b + z2)
     )
     return 1.0 / den
 

@@ -78,12 +78,13 @@ class PlantParams(NamedTuple):
 
 
 class GroundModel(NamedTuple):
-    """The surface and what touches it: ``effect`` (ground effect), ``gear`` (legs),
-    ``surface`` (ground or deck), ``rotors`` (4, 3) m rotor hubs in body axes."""
+    """The surface and what touches it: ``effect`` (ground effect; None = off), ``gear``
+    (legs; None = off), ``surface`` (ground or deck), ``rotors`` (4, 3) m rotor hubs in body
+    axes."""
 
-    effect: _ground.GroundEffectParams
-    gear: _contact.GearParams
-    surface: _deck.SurfaceParams
+    effect: _ground.GroundEffectParams | None
+    gear: _contact.GearParams | None
+    surface: _deck.Surface
     rotors: jax.Array
 
 
@@ -95,12 +96,23 @@ def rotor_hubs(arm: float, height: float) -> jax.Array:
 
 
 def ground_terms(
-    t: jax.Array, x: jax.Array, g: GroundModel
+    t: jax.Array, x: jax.Array, g: GroundModel, R: jax.Array | None = None
 ) -> tuple[jax.Array, _contact.ContactState]:
-    """Per-rotor ground-effect gains (4,) and the legs' contact state at ``(t, x)``."""
-    hubs, _, _ = _contact.points_and_velocities(x[POS], x[VEL], x[ATT], x[RATE], g.rotors)
-    gain = _ground.thrust_gain(_deck.height_below(hubs, t, g.surface), g.effect)
-    cs = _contact.contact(t, x[POS], x[VEL], x[ATT], x[RATE], g.gear, g.surface)
+    """Per-rotor ground-effect gains (4,) and the legs' contact state at ``(t, x)`` (``R`` =
+    ``R_t(x[ATT])`` when the caller has it). A model that is off (``effect`` or ``gear`` None)
+    is skipped: gains 1, no contact."""
+    R = R_t(x[ATT]) if R is None else R
+    pose = _deck.surface_pose(t, g.surface)  # once for both models
+    if g.effect is None:
+        gain = jnp.ones(4, x.dtype)
+    else:
+        hubs, _, _ = _contact.points_and_velocities(x[POS], x[VEL], x[ATT], x[RATE], g.rotors, R)
+        gain = _ground.thrust_gain(_deck.height_below(hubs, t, g.surface, pose), g.effect)
+    if g.gear is None:
+        z3, big = jnp.zeros(3, x.dtype), jnp.full(4, jnp.inf, x.dtype)
+        cs = _contact.ContactState(big, jnp.zeros(4, x.dtype), z3, z3)
+    else:
+        cs = _contact.contact(t, x[POS], x[VEL], x[ATT], x[RATE], g.gear, g.surface, pose, R)
     return gain, cs
 
 
@@ -187,13 +199,13 @@ def dynamics(t: jax.Array, x: jax.Array, u: jax.Array, p: PlantParams) -> jax.Ar
     """
     f_c = jnp.zeros(3)
     m_c = jnp.zeros(3)
+    eul = x[ATT]
+    rt = R_t(eul)
     if p.ground is not None:
-        gain, cs = ground_terms(t, x, p.ground)
+        gain, cs = ground_terms(t, x, p.ground, rt)
         u = jnp.concatenate([u[:4] * gain, u[4:]])
         f_c, m_c = cs.force, cs.moment
     wrench = mv(allocation_matrix(p.arm, p.kappa), u[:4])
-    eul = x[ATT]
-    rt = R_t(eul)
     # aerodynamic forces on the air-relative velocity in body axes (aero.py)
     vel_air_b = mv(rt.T, x[VEL] - u[4:7])
     f_aero, m_aero = aero_wrench(

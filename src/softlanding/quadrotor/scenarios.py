@@ -12,7 +12,7 @@ from typing import Any
 import jax.numpy as jnp
 import numpy as np
 
-from softlanding.quadrotor import contact, deck, ground
+from softlanding.quadrotor import contact, deck, deck_track, ground
 from softlanding.quadrotor import turbulence as tb
 from softlanding.quadrotor import vehicle as veh
 from softlanding.quadrotor.aero import AeroParams
@@ -20,6 +20,15 @@ from softlanding.quadrotor.closed_loop import SimParams, SimSettings
 from softlanding.quadrotor.controller import make_controller_params
 from softlanding.quadrotor.plant import GroundModel, PlantParams, rotor_hubs
 from softlanding.quadrotor.reference import RefParams
+
+#: scenarios of :func:`build_case`
+SCENARIOS = ("landing", "spiral", "deck")
+#: deck motion sensor std ``[heave m, roll deg, pitch deg, heave' m/s, roll' deg/s, pitch'
+#: deg/s]``: the order of a ship's motion reference unit (our choice, docs/assumptions.md)
+DECK_SENSOR_NOISE = (0.02, 0.1, 0.1, 0.02, 0.2, 0.2)
+_D = math.pi / 180.0
+#: s, default horizon of the deck scenario (the landing timings, plus time to settle)
+DECK_DURATION_S = 30.0
 
 #: default scenario timings [s] and geometry
 LANDING = {"t_descent": 15.0, "t_horiz": 10.0, "duration": 20.0}
@@ -110,6 +119,7 @@ def build_case(
     rotor_radius_m: float = veh.ROTOR_RADIUS_M,
     ground_effect_z_min_ratio: float = ground.Z_MIN_RATIO,
     ground_effect_k_b: float = ground.K_B_SANCHEZ_CUEVAS,
+    ground_effect_always: bool = False,
     landing_gear: bool = False,
     foot_radius_m: float = contact.R_FOOT_M,
     leg_stiffness_N_per_m: float = contact.LEG_STIFFNESS_N_PER_M,
@@ -119,6 +129,9 @@ def build_case(
     turbulence: str = "gauss_markov",
     dryden_w20_mps: float = 0.0,
     dryden_v_min_mps: float = tb.V_MIN_MPS,
+    deck_sensor_noise: tuple[float, ...] = DECK_SENSOR_NOISE,
+    deck_sensor_rate_hz: float | None = None,
+    deck_tracking: dict[str, float] | None = None,
     record_every: int = 0,
     controller_overrides: dict[str, Any] | None = None,
 ) -> tuple[SimParams, SimSettings]:
@@ -136,12 +149,29 @@ def build_case(
     The last metre: ``ground_effect_model`` in :data:`~softlanding.quadrotor.ground.GE_MODELS`
     and ``landing_gear`` (feet ``target_m[2]`` below the CoG) build ``plant.ground`` over
     ``surface`` (default: level ground at z = 0); both off leave ``plant.ground = None``, the
-    report's plant, bit for bit. ``turbulence`` = ``"gauss_markov"`` (``gust_*``) or
-    ``"dryden"`` (``dryden_*``, MIL-F-8785C low altitude, W20 in m/s)."""
+    report's plant, bit for bit. ``ground_effect_always`` builds the ground-effect model even
+    for ``"none"`` (gain 1 exactly, selected at run time): programs that differ only in the
+    model then share one compilation (the ``--compare`` last-metre block). ``turbulence`` =
+    ``"gauss_markov"`` (``gust_*``) or ``"dryden"`` (``dryden_*``, MIL-F-8785C low altitude,
+    W20 in m/s).
+
+    ``scenario = "deck"``: the landing onto the moving ``surface`` (default: the
+    ``"sea_state_4"`` deck of :data:`~softlanding.quadrotor.deck.DECK_MOTIONS` centred under the
+    target, at rest at z = 0; ``target_m[2]`` is the CoG height above it at contact). The
+    controller tracks the deck's predicted heave (:mod:`softlanding.quadrotor.deck_track`,
+    ``deck_tracking`` = keyword arguments of its ``make_params``) from a deck motion sensor of
+    std ``deck_sensor_noise`` ``[heave m, roll deg, pitch deg, heave' m/s, roll' deg/s, pitch'
+    deg/s]`` sampled at ``deck_sensor_rate_hz`` (None = every step)."""
+    if scenario not in SCENARIOS:
+        raise ValueError(f"scenario must be one of {SCENARIOS}")
     f = jnp.asarray
     dt = 1.0 / rate_hz
-    sc = LANDING if scenario == "landing" else SPIRAL
-    duration = sc["duration"] if duration_s is None else duration_s
+    on_deck = scenario == "deck"
+    if on_deck and surface is None:
+        surface = deck.named_surface("sea_state_4", (target_m[0], target_m[1], 0.0))
+    sc = SPIRAL if scenario == "spiral" else LANDING
+    default = DECK_DURATION_S if on_deck else sc["duration"]
+    duration = default if duration_s is None else duration_s
     ref = RefParams(
         p0=f(np.asarray(start_m, float)),
         target=f(np.asarray(target_m, float)),
@@ -169,6 +199,7 @@ def build_case(
         thrust_max=thrust_max_N,
         ref=ref,
         gravity=veh.G,
+        deck=deck_track.make_params(dt=dt, **(deck_tracking or {})) if on_deck else None,
         **ctrl_kw,
     )
     plant = PlantParams(
@@ -195,6 +226,7 @@ def build_case(
             rotor_radius_m,
             ground_effect_z_min_ratio,
             ground_effect_k_b,
+            ground_effect_always,
             landing_gear,
             foot_radius_m,
             target_m[2],
@@ -238,6 +270,11 @@ def build_case(
             if turbulence == "dryden"
             else None
         ),
+        deck_noise=(
+            f(np.asarray(deck_sensor_noise, float) * np.array([1, _D, _D, 1, _D, _D]))
+            if on_deck
+            else None
+        ),
     )
 
     def every(r: float | None) -> int:
@@ -253,6 +290,8 @@ def build_case(
         record_every=record_every,
         gear=bool(landing_gear),
         turbulence=turbulence,
+        deck=on_deck,
+        deck_every=every(deck_sensor_rate_hz),
     )
     return params, settings
 
@@ -262,6 +301,7 @@ def _ground_model(
     radius: float,
     z_min_ratio: float,
     k_b: float,
+    ge_always: bool,
     gear_on: bool,
     foot_radius: float,
     leg_length: float,
@@ -278,21 +318,29 @@ def _ground_model(
     if model == "none" and not gear_on and surface is None:
         return None
     f = jnp.asarray
-    eff = ground.GroundEffectParams(
-        model=f(float(ground.GE_MODELS[model])),
-        radius=f(radius),
-        z_min_ratio=f(z_min_ratio),
-        d=f(math.sqrt(2.0) * arm),
-        b=f(2.0 * arm),
-        k_b=f(k_b),
+    eff = (
+        None
+        if model == "none" and not ge_always
+        else ground.GroundEffectParams(
+            model=f(float(ground.GE_MODELS[model])),
+            radius=f(radius),
+            z_min_ratio=f(z_min_ratio),
+            d=f(math.sqrt(2.0) * arm),
+            b=f(2.0 * arm),
+            k_b=f(k_b),
+        )
     )
-    gear = contact.GearParams(
-        feet=contact.feet_plus(foot_radius, leg_length),
-        stiffness=f(stiffness),
-        damping=f(contact.leg_damping(stiffness, mass, zeta)),
-        mu=f(mu),
-        v_eps=f(contact.SLIP_EPS_MPS),
-        on=f(1.0 if gear_on else 0.0),
+    gear = (
+        None
+        if not gear_on
+        else contact.GearParams(
+            feet=contact.feet_plus(foot_radius, leg_length),
+            stiffness=f(stiffness),
+            damping=f(contact.leg_damping(stiffness, mass, zeta)),
+            mu=f(mu),
+            v_eps=f(contact.SLIP_EPS_MPS),
+            on=f(1.0 if gear_on else 0.0),
+        )
     )
     surf = deck.flat_ground(0.0) if surface is None else surface
     return GroundModel(eff, gear, surf, rotor_hubs(arm, rotor_height))

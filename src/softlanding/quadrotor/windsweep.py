@@ -57,7 +57,7 @@ def wind_sweep(
     rows = []
     for i, s in enumerate(speeds):
         oi = {k: v[i] for k, v in o.items()}
-        crit = success_criteria(oi, cfg.vehicle.thrust_max_N)
+        crit = success_criteria(oi, cfg.vehicle.thrust_max_N, scenario)
         failed = [k for k, ok in crit.items() if not ok]
         rows.append(
             {
