@@ -322,7 +322,7 @@ def _step_active(carry: _Carry, noise: jax.Array, p: SimParams, st: SimSettings)
     # events
     tilt = tilt_angle(x_new[ATT])
     finite = jnp.all(jnp.isfinite(x_new)) & jnp.all(jnp.isfinite(thrusts))
-    if st.deck:  # relative to the moving surface: height and speed along its normal
+    if st.deck and not st.gear:  # relative to the moving surface (the gear model has its own)
         surf = p.plant.ground.surface
         _, n_s, _, _ = deck.surface_pose(t + dt, surf)
         contact = deck.height_below(x_new[None, POS], t + dt, surf)[0] <= p.h_gear

@@ -321,9 +321,7 @@ class DeckSection(StrictModel):
         return (list(self.heave or []), list(self.roll or []), list(self.pitch or []))
 
     def surface(self, target_m: tuple[float, float, float]) -> dk.SurfaceParams:
-        heave, roll, pitch = self.components()
-        rad = lambda cs: [(math.radians(a), T, ph) for a, T, ph in cs]  # noqa: E731
-        return dk.make_surface((target_m[0], target_m[1], 0.0), heave, rad(roll), rad(pitch))
+        return dk.surface_deg((target_m[0], target_m[1], 0.0), *self.components())
 
 
 class SensorsSection(StrictModel):

@@ -115,11 +115,17 @@ DECK_MOTIONS: dict[str, tuple[list, list, list]] = {
 }
 
 
+def surface_deg(
+    centre: tuple[float, float, float], heave: list, roll_deg: list, pitch_deg: list
+) -> SurfaceParams:
+    """:func:`make_surface` with roll and pitch amplitudes in degrees."""
+    rad = lambda cs: [(math.radians(a), T, p) for a, T, p in cs]  # noqa: E731
+    return make_surface(centre, heave, rad(roll_deg), rad(pitch_deg))
+
+
 def named_surface(name: str, centre: tuple[float, float, float]) -> SurfaceParams:
     """A deck of :data:`DECK_MOTIONS` centred at ``centre`` [m]."""
-    heave, roll, pitch = DECK_MOTIONS[name]
-    rad = lambda cs: [(math.radians(a), T, p) for a, T, p in cs]  # noqa: E731
-    return make_surface(centre, heave, rad(roll), rad(pitch))
+    return surface_deg(centre, *DECK_MOTIONS[name])
 
 
 def motion(t: jax.Array, sp: SurfaceParams) -> tuple[jax.Array, jax.Array, jax.Array]:
