@@ -80,12 +80,15 @@ def test_configure_applies_the_tuned_set_up():
         "c = softlanding.configure()\n"
         "assert softlanding.configure() is c  # idempotent\n"
         "assert c.tuned and c.x64 and c.sync_dispatch\n"
-        "assert softlanding.XLA_TUNED and softlanding.SYNC_DISPATCH\n" + _STATE
+        "from softlanding.core.runtime import small_loop_supported\n"
+        "assert softlanding.XLA_TUNED == small_loop_supported() and softlanding.SYNC_DISPATCH\n"
+        + _STATE
     )
     got = json.loads(_run(code))
     assert got["x64"] and not got["async"]
     flags = got["flags"].split()
-    assert f"--xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold={10**12}" in flags
+    small = f"--xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold={10**12}"
+    assert (small in flags) == runtime.small_loop_supported()
     tested = runtime._jaxlib_version()[:2] in runtime.TESTED_JAXLIB
     assert ("--xla_cpu_experimental_ynn_fusion_type=" in flags) == tested
     assert ("--xla_cpu_prefer_vector_width=512" in flags) == (tested and runtime._cpu_has_avx512())
@@ -99,7 +102,8 @@ def test_user_settings_and_opt_outs_win():
     got = json.loads(_run(code, {"SOFTLANDING_XLA_TUNING": "0"}))
     assert got["flags"] is None and got["x64"] and got["async"]
     got = json.loads(_run(code, {"JAX_CPU_ENABLE_ASYNC_DISPATCH": "1"}))
-    assert got["async"] and "small_while_loop" in got["flags"]
+    assert got["async"]
+    assert ("small_while_loop" in (got["flags"] or "")) == runtime.small_loop_supported()
     # the user's own backend options are kept, the small-loop key merged into them
     mine = (
         "--xla_backend_extra_options=xla_cpu_disable_loop_unrolling=1 "
@@ -107,7 +111,8 @@ def test_user_settings_and_opt_outs_win():
     )
     got = json.loads(_run(code, {"XLA_FLAGS": mine, "SOFTLANDING_CPU_DEVICES": "1"}))
     assert got["flags"].count("xla_backend_extra_options") == 1
-    assert "xla_cpu_disable_loop_unrolling=1,xla_cpu_small_while_loop" in got["flags"]
+    merged = "xla_cpu_disable_loop_unrolling=1,xla_cpu_small_while_loop" in got["flags"]
+    assert merged == runtime.small_loop_supported()
     assert "prefer_vector_width=128" in got["flags"] and "width=512" not in got["flags"]
     assert len(got["devices"]) == 1
     # JAX already running: configure() can only enable float64, and says it did not tune
@@ -154,6 +159,19 @@ def test_the_suite_runs_configured():
     # conftest.py calls softlanding.configure() before any test module imports jax
     state = runtime.configuration()
     assert state is not None and state.x64 and state.tuned
-    assert softlanding.XLA_TUNED and softlanding.SYNC_DISPATCH
+    assert softlanding.XLA_TUNED == runtime.small_loop_supported() and softlanding.SYNC_DISPATCH
     with pytest.raises(AttributeError):
         softlanding.NOT_A_SETTING  # noqa: B018
+
+
+def test_small_loop_option_only_where_it_is_safe():
+    # jaxlib 0.7.0 with the small-loop option aborts (LLVM: unresolved ParallelForkJoin) on a
+    # large vmapped draw; configure() leaves it off there, so this program runs on every jaxlib
+    code = (
+        "import softlanding\nsoftlanding.configure()\nimport jax, numpy as np\n"
+        "keys = jax.vmap(lambda i: jax.random.fold_in(jax.random.key(3), i))(np.arange(20000))\n"
+        "out = jax.jit(jax.vmap(lambda k: 2.0 + 0.5 * jax.random.normal(k)))(keys)\n"
+        "print(float(out.mean()))\n"
+    )
+    assert abs(float(_run(code)) - 2.0) < 0.05
+    assert runtime.small_loop_supported() == (runtime._jaxlib_version()[:3] >= (0, 7, 2))

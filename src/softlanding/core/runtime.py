@@ -21,7 +21,12 @@ What :func:`configure` does (each item can be left out, see its parameters)
    ``--xla_backend_extra_options``): XLA CPU compiles a whole ``lax.scan``/``while_loop`` into
    one function instead of dispatching each kernel of its body (item 1 of docs/performance.md).
    A key XLA does not know inside ``xla_backend_extra_options`` is ignored, so this degrades to
-   the default (slower, same results) on an XLA that drops it.
+   the default (slower, same results) on an XLA that drops it. It is set only from jaxlib
+   :data:`SMALL_LOOP_MIN_JAXLIB` on: jaxlib 0.7.0 with it aborts the process on a large
+   vmapped PRNG draw (``LLVM ERROR: Program used external function
+   '__xla_cpu_runtime_ParallelForkJoin' which could not be resolved``, found by running the
+   whole suite on the lowest supported JAX); 0.7.2, 0.8.0, 0.9.0 and 0.10.x ran the same
+   program with it.
 4. No YNNPACK fusions (``--xla_cpu_experimental_ynn_fusion_type=``) and, on AVX-512 CPUs,
    512-bit vectors (``--xla_cpu_prefer_vector_width=512``): private XLA *flags*, which abort
    XLA at start-up when unknown, so they are set only for the jaxlib releases they were tested
@@ -46,6 +51,7 @@ from dataclasses import dataclass
 __all__ = [
     "Configuration",
     "Float64Error",
+    "SMALL_LOOP_MIN_JAXLIB",
     "TESTED_JAXLIB",
     "configure",
     "configuration",
@@ -57,6 +63,8 @@ __all__ = [
 #: ``xla_cpu_small_while_loop_byte_threshold``: loops with up to this many bytes of state are
 #: compiled into one function (XLA's default is 1 KiB).
 SMALL_LOOP_BYTES = 10**12
+#: Oldest jaxlib release the small-loop option (item 3) is set for (0.7.0 aborts with it).
+SMALL_LOOP_MIN_JAXLIB: tuple[int, int, int] = (0, 7, 2)
 #: jaxlib ``(major, minor)`` releases the private XLA flags of item 4 were tested with.
 TESTED_JAXLIB: tuple[tuple[int, int], ...] = ((0, 10),)
 
@@ -142,6 +150,11 @@ def _add_backend_option(tokens: list[str], key: str, value: str, added: list[str
     added.append(tokens[-1])
 
 
+def small_loop_supported() -> bool:
+    """Whether this jaxlib gets the small-loop option (item 3 of the module docstring)."""
+    return _jaxlib_version()[:3] >= SMALL_LOOP_MIN_JAXLIB
+
+
 def _device_count(cpu_devices: int | None) -> int:
     if cpu_devices is not None:
         return int(cpu_devices)
@@ -207,9 +220,10 @@ def configure(
             # jax_num_cpu_devices option: it travels to child processes (local Dask workers)
             _add_flag(tokens, "xla_force_host_platform_device_count", str(k), added)
             devices = k
-        _add_backend_option(
-            tokens, "xla_cpu_small_while_loop_byte_threshold", str(SMALL_LOOP_BYTES), added
-        )
+        if small_loop_supported():
+            _add_backend_option(
+                tokens, "xla_cpu_small_while_loop_byte_threshold", str(SMALL_LOOP_BYTES), added
+            )
         if _jaxlib_version()[:2] in TESTED_JAXLIB:
             _add_flag(tokens, "xla_cpu_experimental_ynn_fusion_type", "", added)
             if _cpu_has_avx512():
