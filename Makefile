@@ -10,7 +10,7 @@ LOWEST_JAX ?= 0.7.0
 VENV_LOW   ?= .venv-jax-lowest
 STAMP_LOW  := $(VENV_LOW)/.installed
 
-.PHONY: demo test test-docs test-lowest lint bench clean install chromium
+.PHONY: demo test test-docs test-lowest test-lowest-full lint bench clean install chromium
 
 $(STAMP): pyproject.toml
 	@echo "installing softlanding and its dependencies into $(VENV) (once; about a minute, quiet)..."
@@ -50,13 +50,19 @@ test: $(STAMP) chromium
 test-docs: $(STAMP)
 	MPLBACKEND=Agg $(BIN)/python -m pytest -q -n $(PYTEST_WORKERS) --dist loadgroup -m docs_run tests/test_docs_run.py
 
-## The same suite on the lowest supported JAX release (a second virtual environment).
-# The lowest-JAX job runs the version-sensitive tests (runtime set-up, the G-MPSP Jacobian
-# pass, the campaign hash, the XLA CPU options, the core numerics); the whole suite on it was
-# not yet verified (issue 15 stays open for that).
+## The version-sensitive tests on the lowest supported JAX release (a second environment).
+# CI's lowest-JAX job runs the tests that depend on the JAX version (runtime set-up, the
+# G-MPSP Jacobian pass, the campaign hash, the XLA CPU options, the core numerics), to keep
+# CI near its 30-minute aim; `make test-lowest-full` runs the whole suite there (about 37 min
+# on 2 cores; it passed on jax/jaxlib 0.7.0 at c4955f1, 2026-12-17: 540 passed, 1 skipped (RotorPy,
+# not in that environment), 3 xfailed).
 LOWEST_TESTS ?= tests/core tests/gmpsp/test_jacobian_pass.py tests/montecarlo/test_campaign_hash.py
 test-lowest: $(STAMP_LOW)
 	MPLBACKEND=Agg $(VENV_LOW)/bin/python -m pytest -q $(LOWEST_TESTS)
+
+## The whole suite on the lowest supported JAX release (not part of CI for its length).
+test-lowest-full: $(STAMP_LOW) chromium
+	MPLBACKEND=Agg $(VENV_LOW)/bin/python -m pytest -q -n $(PYTEST_WORKERS) --dist loadgroup -m "not docs_run"
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

@@ -159,7 +159,7 @@ def test_the_suite_runs_configured():
     # conftest.py calls softlanding.configure() before any test module imports jax
     state = runtime.configuration()
     assert state is not None and state.x64 and state.tuned
-    assert softlanding.XLA_TUNED == runtime.small_loop_supported() and softlanding.SYNC_DISPATCH
+    assert runtime.small_loop_supported() == softlanding.XLA_TUNED and softlanding.SYNC_DISPATCH
     with pytest.raises(AttributeError):
         softlanding.NOT_A_SETTING  # noqa: B018
 

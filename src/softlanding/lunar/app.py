@@ -4,6 +4,11 @@ The configuration schema, :class:`~softlanding.lunar.config.LunarConfig`, and it
 in :mod:`softlanding.lunar.config`. :func:`run_lunar` validates, solves, re-simulates, checks
 feasibility and only then writes ``summary.json``, ``trajectory.csv`` and ``figures/``
 atomically. Any bad input raises :class:`~softlanding.core.errors.InputError`.
+
+The app parses, calls, writes and prints; what it calls is library code: the timed solve
+(:mod:`softlanding.lunar.runs`), the feasibility checks and the feasible flight-time search
+(:mod:`softlanding.lunar.feasibility`), guidance (:mod:`softlanding.lunar.guidance`,
+:mod:`softlanding.lunar.descent`) and the closed loop (:mod:`softlanding.lunar.closed_loop`).
 """
 
 from __future__ import annotations
@@ -41,133 +46,19 @@ from softlanding.lunar.config import (
     landing_criteria,
 )
 from softlanding.lunar.descent import solve_descent
+from softlanding.lunar.feasibility import check_feasible, flight_time_search
 from softlanding.lunar.guidance import (
-    feasible_flight_times,
-    guidance_call,
-    plan_demands,
     resimulate,
 )
 from softlanding.lunar.guidance import target_output as _target_output
 from softlanding.lunar.model import free_fall, gravity, make_params, tilt_deg
+from softlanding.lunar.runs import timed_solves
 from softlanding.lunar.trajectory import LandingTrajectory, with_free_fall
 
 __all__ = ["LunarConfig", "check_config", "closed_loop_settings", "run_lunar"]
 
 
-def _infeasibility(cfg: LunarConfig, peak_thrust: float, fuel: float, min_dz: float) -> str | None:
-    """Why a plan cannot be flown (the part of the message after the flight time), or None."""
-    v = cfg.vehicle
-    if not np.isfinite(peak_thrust) or peak_thrust > v.max_thrust_N:
-        return (
-            f"the optimal trajectory needs {peak_thrust:.1f} N > vehicle.max_thrust_N = "
-            f"{v.max_thrust_N:g} N"
-        )
-    available = v.mass_kg - v.dry_mass_kg
-    if not np.isfinite(fuel) or fuel > available:
-        return (
-            f"needs {fuel:.2f} kg of propellant > {available:.2f} kg available "
-            "(vehicle.mass_kg - vehicle.dry_mass_kg)"
-        )
-    if not np.isfinite(min_dz) or min_dz < -1e-6:
-        return f"the path passes {-min_dz:.2f} m below the landing-site plane"
-    return None
-
-
-def _feasibility(
-    cfg: LunarConfig,
-    peak_thrust: float,
-    fuel: float,
-    min_dz: float,
-    field: str = "target.site_m",
-    flight_times: Callable[[], tuple[float, float] | None] | None = None,
-) -> None:
-    """Raise an InputError naming ``field`` when the plan cannot be flown; with
-    ``flight_times``, the message gives the feasible flight times nearest to the requested one
-    (or says that none was found)."""
-    why = _infeasibility(cfg, peak_thrust, fuel, min_dz)
-    if why is None:
-        return
-    ft = cfg.guidance.flight_time_s
-    hint = "change the flight time or the site"
-    if flight_times is not None:
-        span = flight_times()
-        if span is None:
-            hint = (
-                "no flight time in [1, 3600] s is feasible for this start, site and vehicle; "
-                "change the site, the initial state or the vehicle"
-            )
-        else:
-            lo, hi = span
-            # the ends are feasible flight times; print them rounded inwards
-            lo_txt, hi_txt = math.ceil(lo * 10) / 10, math.floor(hi * 10) / 10
-            if lo_txt > hi_txt:
-                lo_txt = hi_txt = round(lo, 3)
-            side = "longer" if ft < lo else "shorter"
-            hint = (
-                f"feasible flight times: {lo_txt:g} to {hi_txt:g} s; set a {side} "
-                "guidance.flight_time_s, or change the site"
-            )
-    raise InputError(
-        field, f"cannot be reached in guidance.flight_time_s = {ft:g} s: {why} ({hint})"
-    )
-
-
-def _flight_time_search(
-    cfg: LunarConfig, x0: np.ndarray, params: Any
-) -> Callable[[], tuple[float, float] | None]:
-    """The feasible flight-time search of an infeasible open-loop plan (open-loop solves
-    with the compiled solve of the run: about 60 solves of a few ms each)."""
-    g, tg = cfg.guidance, cfg.target
-
-    def feasible(tf: float) -> bool:
-        fn, args = guidance_call(
-            x0, tg.site_m, tg.cutoff_altitude_m, tf, g.steps, params, g.vertical_touchdown,
-            g.vertical_weight, g.vertical_time_s, g.max_iterations, g.position_tol_m,
-            g.velocity_tol_mps,
-        )  # fmt: skip
-        res = fn(*args)
-        if not res.converged:
-            return False
-        # the solver's own rollout (one RK4 step per interval): no re-simulation per probe;
-        # the run's own check re-simulates, and the printed ends are rounded inwards
-        return _infeasibility(cfg, *plan_demands(res.x, res.u, tg.site_m[2])) is None
-
-    low = 1.0
-    if g.closed_loop or cfg.retarget.enabled:
-        low = max(low, g.hold_time_s + 1.0 / g.rate_hz)
-    return lambda: feasible_flight_times(feasible, g.flight_time_s, low_s=low)
-
-
 # ----------------------------------------------------------------------------- the run
-
-
-def _timed_solves(cfg: LunarConfig, x0: np.ndarray, params: Any, repeats: int):
-    g = cfg.guidance
-    args = {
-        "x0": x0,
-        "site_m": cfg.target.site_m,
-        "cutoff_altitude_m": cfg.target.cutoff_altitude_m,
-        "flight_time_s": g.flight_time_s,
-        "steps": g.steps,
-        "params": params,
-        "vertical_touchdown": g.vertical_touchdown,
-        "vertical_weight": g.vertical_weight,
-        "vertical_time_s": g.vertical_time_s,
-        "max_iterations": g.max_iterations,
-        "position_tol_m": g.position_tol_m,
-        "velocity_tol_mps": g.velocity_tol_mps,
-    }
-    fn, call_args = guidance_call(**args)
-    t0 = time.perf_counter()
-    res = jax.block_until_ready(fn(*call_args))
-    first = time.perf_counter() - t0
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn(*call_args))
-        times.append(time.perf_counter() - t0)
-    solve_t = float(np.median(times))
-    return res, solve_t, max(first - solve_t, 0.0)
 
 
 def run_lunar(cfg: LunarConfig, out: Path | str, echo: Callable[[str], Any] = print) -> dict:
@@ -207,7 +98,7 @@ def _run_locked(cfg: LunarConfig, out: Path | str, echo: Callable[[str], Any]) -
         f"G-MPSP lunar guidance: N={g.steps}, flight time {g.flight_time_s:g} s, "
         f"{g.gravity} gravity, vertical touchdown {'on' if g.vertical_touchdown else 'off'}"
     )
-    res, solve_t, compile_t = _timed_solves(cfg, x0, params, g.timing_repeats)
+    res, solve_t, compile_t = timed_solves(cfg, x0, params, g.timing_repeats)
     lines: list[str] = []  # result lines, printed once the run is known to be feasible
     status = res.status_name
     converged = res.converged
@@ -257,12 +148,12 @@ def _run_locked(cfg: LunarConfig, out: Path | str, echo: Callable[[str], Any]) -
     site_force = np.asarray(tg.site_m, dtype=float)
     ol_peak = float(np.max(np.linalg.norm(thrust, axis=1)))
     ol_fuel = float(veh.mass_kg - xf[-1, 6])
-    _feasibility(
+    check_feasible(
         cfg,
         ol_peak,
         ol_fuel,
         float(np.min(xf[:, 2] - tg.site_m[2])),
-        flight_times=_flight_time_search(cfg, x0, params),
+        flight_times=flight_time_search(cfg, x0, params),
     )
 
     if closed:
@@ -334,7 +225,7 @@ def _run_locked(cfg: LunarConfig, out: Path | str, echo: Callable[[str], Any]) -
     err = xN - target
     fuel = float(veh.mass_kg - m_nodes[-1])
     field = "retarget.site_m" if cfg.retarget.enabled else "target.site_m"
-    _feasibility(cfg, peak, fuel, float(np.min(r_nodes[:, 2] - site_force[2])), field)
+    check_feasible(cfg, peak, fuel, float(np.min(r_nodes[:, 2] - site_force[2])), field)
     t_fall, r_td, v_td = (np.asarray(a) for a in free_fall(xN[:3], xN[3:], site_force[2], params))
     traj = LandingTrajectory(
         t=np.asarray(t_nodes),

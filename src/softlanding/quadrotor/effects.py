@@ -24,6 +24,7 @@ from typing import Any
 
 from softlanding.quadrotor.closed_loop import STATUS
 from softlanding.quadrotor.config import QuadrotorConfig, build_from_config, success_criteria
+from softlanding.quadrotor.runs import run_case, scalarise
 
 #: Dryden intensity of the comparison, m/s (MIL-F-8785C "light" W20 = 15 kt)
 W20_COMPARE_MPS = 7.7
@@ -59,10 +60,8 @@ def effects_comparison(
 ) -> list[dict[str, Any]]:
     """Rows of the last-metre block (module docstring): one per controller and case.
 
-    ``cache`` (compiled programs by settings, :func:`softlanding.quadrotor.app.run_case`) lets
+    ``cache`` (compiled programs by settings, :func:`softlanding.quadrotor.runs.run_case`) lets
     the ``report plant`` runs reuse the main comparison's programs."""
-    from softlanding.quadrotor.app import _scalarise, run_case  # the app's run and outcomes
-
     rows: list[dict[str, Any]] = []
     cache = {} if cache is None else cache
     cases = [("report plant", False, "none", 0.0)] + [(n, True, g, w) for n, g, w in GEAR_CASES]
@@ -72,7 +71,7 @@ def effects_comparison(
             # record as the main comparison does for the report plant (its programs are cached)
             p, s = build_from_config(c, scenario, ctrl, record=not gear, ground_effect_always=gear)
             res = run_case(p, s, cfg.seed, cache)
-            o = _scalarise(res["outcomes"])
+            o = scalarise(res["outcomes"])
             crit = success_criteria(o, cfg.vehicle.thrust_max_N, scenario)
             row = {
                 "controller": ctrl,
