@@ -144,7 +144,10 @@ def quadrotor(
 
 @app.command()
 def montecarlo(
-    vehicle: Annotated[str, typer.Argument(help="lunar | quadrotor | toy (the template)")],
+    vehicle: Annotated[
+        str,
+        typer.Argument(help="lunar | quadrotor | quadrotor_last_metre | toy (the template)"),
+    ],
     runs: Annotated[
         int | None, typer.Option("--runs", help="Number of runs (overrides 'runs').")
     ] = None,

@@ -150,6 +150,12 @@ class Adapter:
     ``variants`` : tuple of str
         Empty for one controller; else the labels of the controllers flown on each case. The
         first one is the primary variant whose success rate is ``success_rate``.
+    ``variant_grid`` : (rows, columns) or None
+        Variants that are a product, e.g. controllers x plant cases: variant
+        ``<row>_<column>`` for every pair (and nothing else). The summary and the report then
+        show the success rates as a table of rows by columns.
+    ``variant_grid_labels`` : mapping column -> str
+        What each column of ``variant_grid`` means (shown under the table).
     ``scatter`` : (str, str) or None
         Base outcome names of the touchdown position error components (east, north) [m] for
         the dispersion scatter figure.
@@ -164,7 +170,7 @@ class Adapter:
     ``source_packages`` : tuple of str
         Not used any more (kept so existing adapters still construct): the campaign hash
         fingerprints the lowered chunk program instead of source files
-        (:func:`softlanding.montecarlo.runner.program_fingerprint`), so a change to what the
+        (:func:`softlanding.montecarlo.campaign.program_fingerprint`), so a change to what the
         vehicle model computes gives a new hash and a docstring edit does not.
     """
 
@@ -180,6 +186,8 @@ class Adapter:
     ok_status: tuple[int, ...]
     default_criteria: Mapping[str, Mapping[str, float]]
     variants: tuple[str, ...] = ()
+    variant_grid: tuple[tuple[str, ...], tuple[str, ...]] | None = None
+    variant_grid_labels: Mapping[str, str] = field(default_factory=dict)
     nominal_criteria: Callable[[Any], Mapping[str, Mapping[str, float]]] | None = None
     scatter: tuple[str, str] | None = None
     radius_outcome: str | None = None
@@ -203,6 +211,15 @@ class Adapter:
         for key in self.default_criteria:
             if key not in outs:
                 raise ValueError(f"adapter {self.name!r}: criterion on unknown outcome {key!r}")
+        if len(set(self.variants)) != len(self.variants):
+            raise ValueError(f"adapter {self.name!r}: duplicate variants")
+        if self.variant_grid is not None:
+            rows, cols = self.variant_grid
+            grid = {f"{r}_{c}" for r in rows for c in cols}
+            if grid != set(self.variants) or len(grid) != len(rows) * len(cols):
+                raise ValueError(
+                    f"adapter {self.name!r}: variant_grid must name every variant once"
+                )
 
     @property
     def parameter_names(self) -> tuple[str, ...]:
@@ -235,14 +252,22 @@ class Adapter:
             return tuple(o.name for o in self.outcomes)
         return tuple(f"{v}_{o.name}" for v in self.variants for o in self.outcomes)
 
+    def split_column(self, column: str) -> tuple[str | None, str]:
+        """``(variant, base outcome)`` of an outcome column (variant None without variants).
+
+        The variant is the one whose prefix leaves an outcome name (so variants that are
+        prefixes of each other, ``pid_gear`` and ``pid_gear_ge``, are told apart)."""
+        if not self.variants:
+            return None, column
+        names = {o.name for o in self.outcomes}
+        for v in sorted(self.variants, key=len, reverse=True):
+            if column.startswith(f"{v}_") and column[len(v) + 1 :] in names:
+                return v, column[len(v) + 1 :]
+        raise KeyError(column)
+
     def column_dtype(self, column: str) -> str:
         """dtype of an outcome column."""
-        base = column
-        for v in self.variants:
-            if column.startswith(f"{v}_"):
-                base = column[len(v) + 1 :]
-                break
-        return self.outcome(base).dtype
+        return self.outcome(self.split_column(column)[1]).dtype
 
 
 def vmapped(per_run: Callable[[dict[str, jax.Array], jax.Array], dict[str, jax.Array]]):
@@ -255,6 +280,7 @@ REGISTRY: dict[str, str] = {
     "toy": "softlanding.montecarlo.toy:ADAPTER",
     "lunar": "softlanding.montecarlo.lunar:ADAPTER",
     "quadrotor": "softlanding.montecarlo.quadrotor:ADAPTER",
+    "quadrotor_last_metre": "softlanding.montecarlo.quadrotor:LAST_METRE",
 }
 
 

@@ -1,4 +1,4 @@
-"""Quadrotor adapter: dispersed 20 s landings, adaptive and non-adaptive DI on the same cases.
+"""Quadrotor adapters: dispersed landings, several controllers and plant cases on the same cases.
 
 Maps the campaign's scalar parameters onto the true-vehicle and environment fields of
 :class:`softlanding.quadrotor.closed_loop.SimParams` and flies
@@ -30,6 +30,22 @@ Adaptive only
 same campaign with one controller per landing, the adaptive one (columns ``adaptive_*``);
 its runs are bit-identical to the ``adaptive_*`` columns of the default two-variant campaign
 at the same seed and chunk shape. The throughput benchmark uses it ("1000 landings").
+
+The last metre
+--------------
+:data:`LAST_METRE` (vehicle ``quadrotor_last_metre``, issue 17) flies adaptive, DI and PID on
+every plant case of :data:`LAST_METRE_CASES`, the same dispersed vehicle and noise key in
+each: ``report`` (the report plant: no landing gear, no ground effect, the campaign's
+Gauss-Markov gusts), ``gear`` (spring-damper legs with friction; touchdown = first foot
+contact, the run continues until the vehicle has settled, bounced, tipped over or slid),
+``ge`` (gear + ground effect, Sanchez-Cuevas unless the nominal config chooses a model),
+``dryden`` (gear + MIL-F-8785C Dryden turbulence at W20 = 7.7 m/s, "light", unless the
+nominal config sets its own Dryden W20; it replaces the Gauss-Markov gusts, so
+``gust_sigma_mps`` does not act there) and ``all`` (gear + ground effect + Dryden). Variant
+``<controller>_<case>``; the variants form a grid that the summary and the report show as a
+table. Fifteen landings per run, three compiled programs per controller (the cases that
+differ only in the ground-effect model share one, mapped over them), so the campaign
+compiles for minutes (docs/montecarlo.md).
 """
 
 from __future__ import annotations
@@ -37,6 +53,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 from collections.abc import Iterator, Mapping
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -45,7 +62,7 @@ from softlanding.core.errors import InputError
 from softlanding.core.lanes import vmap_minor
 from softlanding.montecarlo.adapter import Adapter, Outcome, Parameter
 from softlanding.quadrotor import vehicle as qv
-from softlanding.quadrotor.closed_loop import STATUS, TOUCHDOWN, outcomes, simulate
+from softlanding.quadrotor.closed_loop import STATUS, TOUCHDOWN, SimParams, outcomes, simulate
 from softlanding.quadrotor.config import QuadrotorConfig, build_from_config, check_config
 
 _XYZ = ("x", "y", "z")
@@ -205,6 +222,71 @@ OUTCOMES = (
 )
 
 
+def _dispersed(
+    base: SimParams,
+    s: dict[str, jax.Array],
+    start: jax.Array,
+    wind_z: jax.Array,
+    flap_share: float,
+    gusts: bool = True,
+) -> SimParams:
+    """``base`` with the true vehicle and environment of one dispersed run ``s`` (the gust
+    intensity only where the run flies Gauss-Markov gusts, ``gusts``)."""
+    vec = lambda f: jnp.stack([s[f.format(a)] for a in _XYZ])  # noqa: E731
+    plant = base.plant._replace(
+        mass=s["mass_kg"],
+        inertia=vec("inertia_{}_kgm2"),
+        c1=s["c1_rad_per_mps"],
+        c2=s["c2_rad_per_radps"],
+        k_beta=s["k_beta_Nm_per_rad"],
+        misalign=vec("misalign_{}_Nm"),
+        aero=base.plant.aero._replace(
+            k_d=s["rotor_drag_kd"],
+            k_d_flap=flap_share * s["rotor_drag_kd"],
+            cda=jnp.stack([s["drag_area_xy_m2"], s["drag_area_xy_m2"], s["drag_area_z_m2"]]),
+        ),
+    )
+    return base._replace(
+        plant=plant,
+        x0=base.x0.at[0:3].set(start + vec("p0_err_{}_m")),
+        wind=jnp.stack([s["wind_x_mps"], s["wind_y_mps"], wind_z]),
+        gust_sigma=s["gust_sigma_mps"] if gusts else base.gust_sigma,
+        att_noise=s["att_noise_rad"],
+        gyro_noise=s["gyro_noise_radps"],
+        gps_pos_noise=s["gps_pos_noise_m"],
+        gps_vel_noise=s["gps_vel_noise_mps"],
+    )
+
+
+def _columns(v: str, out: Any, target: jax.Array, names: tuple[str, ...]) -> dict:
+    """Outcome columns ``<v>_<name>`` of one simulated run ``out``."""
+    o = outcomes(out)
+    res: dict[str, jax.Array] = {f"{v}_status": o["status"]}
+    res[f"{v}_touchdown_east_error_m"] = out.x_end[0] - target[0]
+    res[f"{v}_touchdown_north_error_m"] = out.x_end[1] - target[1]
+    for name in names:
+        res[f"{v}_{name}"] = o[name]
+    return res
+
+
+_SCALAR_OUTCOMES = (
+    "touchdown_position_error_m",
+    "touchdown_vertical_speed_mps",
+    "touchdown_tilt_deg",
+    "position_rms_error_m",
+    "attitude_rms_error_deg",
+    "rotor_thrust_min_N",
+    "rotor_thrust_max_N",
+    "max_tilt_deg",
+    "sim_time_s",
+)
+
+
+def _flap_share(base: SimParams) -> float:
+    kd0 = float(base.plant.aero.k_d)
+    return float(base.plant.aero.k_d_flap) / kd0 if kd0 > 0.0 else 0.0
+
+
 def build(cfg: QuadrotorConfig, variants: tuple[str, ...] = VARIANTS):
     """Batched simulate function for the nominal case ``cfg`` (each of ``variants``)."""
     base, _ = _case(cfg)
@@ -212,53 +294,119 @@ def build(cfg: QuadrotorConfig, variants: tuple[str, ...] = VARIANTS):
     start = jnp.asarray(cfg.initial.position_m, dtype=jnp.float64)
     target = jnp.asarray(cfg.target.position_m, dtype=jnp.float64)
     wind_z = jnp.float64(cfg.disturbance.wind_mps[2])
-    kd0 = float(base.plant.aero.k_d)
-    flap_share = float(base.plant.aero.k_d_flap) / kd0 if kd0 > 0.0 else 0.0
+    flap_share = _flap_share(base)
 
     def one(s: dict[str, jax.Array], key: jax.Array) -> dict[str, jax.Array]:
-        vec = lambda f: jnp.stack([s[f.format(a)] for a in _XYZ])  # noqa: E731
-        plant = base.plant._replace(
-            mass=s["mass_kg"],
-            inertia=vec("inertia_{}_kgm2"),
-            c1=s["c1_rad_per_mps"],
-            c2=s["c2_rad_per_radps"],
-            k_beta=s["k_beta_Nm_per_rad"],
-            misalign=vec("misalign_{}_Nm"),
-            aero=base.plant.aero._replace(
-                k_d=s["rotor_drag_kd"],
-                k_d_flap=flap_share * s["rotor_drag_kd"],
-                cda=jnp.stack([s["drag_area_xy_m2"], s["drag_area_xy_m2"], s["drag_area_z_m2"]]),
-            ),
-        )
-        p = base._replace(
-            plant=plant,
-            x0=base.x0.at[0:3].set(start + vec("p0_err_{}_m")),
-            wind=jnp.stack([s["wind_x_mps"], s["wind_y_mps"], wind_z]),
-            gust_sigma=s["gust_sigma_mps"],
-            att_noise=s["att_noise_rad"],
-            gyro_noise=s["gyro_noise_radps"],
-            gps_pos_noise=s["gps_pos_noise_m"],
-            gps_vel_noise=s["gps_vel_noise_mps"],
-        )
+        p = _dispersed(base, s, start, wind_z, flap_share)
         res: dict[str, jax.Array] = {}
         for v, st in runs.items():
-            out = simulate(p, key, st)
-            o = outcomes(out)
-            res[f"{v}_status"] = o["status"]
-            res[f"{v}_touchdown_east_error_m"] = out.x_end[0] - target[0]
-            res[f"{v}_touchdown_north_error_m"] = out.x_end[1] - target[1]
-            for name in (
-                "touchdown_position_error_m",
-                "touchdown_vertical_speed_mps",
-                "touchdown_tilt_deg",
-                "position_rms_error_m",
-                "attitude_rms_error_deg",
-                "rotor_thrust_min_N",
-                "rotor_thrust_max_N",
-                "max_tilt_deg",
-                "sim_time_s",
-            ):
-                res[f"{v}_{name}"] = o[name]
+            res |= _columns(v, simulate(p, key, st), target, _SCALAR_OUTCOMES)
+        return res
+
+    return vmap_minor(one)
+
+
+# --------------------------------------------------------------------------- the last metre
+
+#: Controllers of the last-metre campaign (rows of its success table).
+LAST_METRE_CONTROLLERS = ("adaptive", "di", "pid")
+#: Plant cases of the last-metre campaign (columns): ``(name, landing gear, ground effect on,
+#: turbulence model, description)``.
+LAST_METRE_CASES = (
+    ("report", False, False, "gauss_markov", "report plant (no gear, no ground effect; GM gusts)"),
+    ("gear", True, False, "gauss_markov", "landing gear (spring-damper legs, friction)"),
+    ("ge", True, True, "gauss_markov", "landing gear + ground effect"),
+    ("dryden", True, False, "dryden", "landing gear + Dryden turbulence"),
+    ("all", True, True, "dryden", "landing gear + ground effect + Dryden turbulence"),
+)
+_LM_CASE_NAMES = tuple(c[0] for c in LAST_METRE_CASES)
+#: Dryden intensity of the last-metre campaign when the nominal config does not choose the
+#: Dryden model itself, m/s (MIL-F-8785C "light", W20 = 15 kt; as ``--compare``).
+LAST_METRE_W20_MPS = 7.7
+#: Ground-effect model of the last-metre campaign when the nominal config has none.
+LAST_METRE_GE_MODEL = "sanchez_cuevas"
+
+
+def _last_metre_config(
+    cfg: QuadrotorConfig, gear: bool, ge: bool, turbulence: str
+) -> QuadrotorConfig:
+    """The nominal config with one plant case of :data:`LAST_METRE_CASES` (the ground-effect
+    model and the Dryden intensity are the nominal config's when it sets them)."""
+    ge_model = cfg.ground_effect.model if cfg.ground_effect.model != "none" else LAST_METRE_GE_MODEL
+    dry = cfg.turbulence.model == "dryden" and cfg.turbulence.w20_mps > 0.0
+    w20 = cfg.turbulence.w20_mps if dry else LAST_METRE_W20_MPS
+    upd = {
+        "landing_gear": cfg.landing_gear.model_copy(update={"enabled": gear}),
+        "ground_effect": cfg.ground_effect.model_copy(
+            update={"model": ge_model if ge else "none"}
+        ),
+        "turbulence": cfg.turbulence.model_copy(
+            update={"model": turbulence, "w20_mps": w20 if turbulence == "dryden" else 0.0}
+        ),
+    }
+    if turbulence == "dryden":  # the Dryden filters replace the Gauss-Markov gusts
+        upd["disturbance"] = cfg.disturbance.model_copy(update={"gust_sigma_mps": 0.0})
+    return cfg.model_copy(update=upd)
+
+
+def _stack(trees: list[Any]) -> Any:
+    return jax.tree.map(lambda *a: jnp.stack(a), *trees)
+
+
+def build_last_metre(
+    cfg: QuadrotorConfig,
+    controllers: tuple[str, ...] = LAST_METRE_CONTROLLERS,
+    cases: tuple[str, ...] = _LM_CASE_NAMES,
+):
+    """Batched simulate function of the last-metre campaign: every controller of
+    ``controllers`` on every plant case of ``cases`` (:data:`LAST_METRE_CASES`), the same
+    dispersed vehicle and noise key. Variant ``<controller>_<case>``.
+
+    Cases that differ only in the ground-effect model are one compiled program (the model is a
+    run-time parameter, ``ground_effect_always``) mapped over the cases with ``lax.map``."""
+    spec = {c[0]: c[1:4] for c in LAST_METRE_CASES}
+    for name in cases:
+        if name not in spec:
+            raise ValueError(f"unknown last-metre case {name!r} (one of {_LM_CASE_NAMES})")
+    start = jnp.asarray(cfg.initial.position_m, dtype=jnp.float64)
+    target = jnp.asarray(cfg.target.position_m, dtype=jnp.float64)
+    wind_z = jnp.float64(cfg.disturbance.wind_mps[2])
+    # programs: (gear, turbulence) -> the cases flown with it
+    groups: dict[tuple[bool, str], list[str]] = {}
+    for name in cases:
+        gear, _, turb = spec[name]
+        groups.setdefault((gear, turb), []).append(name)
+    plan = []  # (controller, case names, [base params], settings)
+    for ctrl in controllers:
+        for (gear, turb), names in groups.items():
+            bases, st = [], None
+            for name in names:
+                c = _last_metre_config(cfg, gear, spec[name][1], turb)
+                check_config(c)
+                p, st = build_from_config(
+                    c, "landing", ctrl, record=False, ground_effect_always=gear
+                )
+                bases.append(p)
+            plan.append((ctrl, names, bases, st._replace(diagnostics=False)))
+    flap_share = _flap_share(plan[0][2][0])
+
+    def one(s: dict[str, jax.Array], key: jax.Array) -> dict[str, jax.Array]:
+        res: dict[str, jax.Array] = {}
+        for ctrl, names, bases, st in plan:
+            gusts = st.turbulence == "gauss_markov"
+            ps = [_dispersed(b, s, start, wind_z, flap_share, gusts) for b in bases]
+
+            def fly(p: SimParams, st=st, ctrl=ctrl) -> dict[str, jax.Array]:
+                return _columns(ctrl, simulate(p, key, st), target, _SCALAR_OUTCOMES)
+
+            if len(ps) == 1:
+                cols = [fly(ps[0])]
+            else:
+                stacked = jax.lax.map(fly, _stack(ps))
+                cols = [jax.tree.map(lambda a, i=i: a[i], stacked) for i in range(len(ps))]
+            for name, c in zip(names, cols, strict=True):
+                pre = len(ctrl) + 1
+                res |= {f"{ctrl}_{name}_{k[pre:]}": v for k, v in c.items()}
         return res
 
     return vmap_minor(one)
@@ -297,4 +445,16 @@ ADAPTIVE_ONLY = dataclasses.replace(
     name="quadrotor_adaptive",
     build=functools.partial(build, variants=("adaptive",)),
     variants=("adaptive",),
+)
+
+#: The last metre (issue 17): adaptive, DI and PID, each with the report plant, the landing
+#: gear, and the gear with the ground effect, with Dryden turbulence and with both
+#: (:data:`LAST_METRE_CASES`), on the same dispersed cases. Vehicle ``quadrotor_last_metre``.
+LAST_METRE = dataclasses.replace(
+    ADAPTER,
+    name="quadrotor_last_metre",
+    build=build_last_metre,
+    variants=tuple(f"{c}_{k}" for c in LAST_METRE_CONTROLLERS for k in _LM_CASE_NAMES),
+    variant_grid=(LAST_METRE_CONTROLLERS, _LM_CASE_NAMES),
+    variant_grid_labels={c[0]: c[4] for c in LAST_METRE_CASES},
 )

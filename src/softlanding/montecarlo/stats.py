@@ -149,11 +149,17 @@ def summarize(
             v: float(success_mask(adapter, df, criteria, v).mean()) if n else 0.0
             for v in adapter.variants
         }
+    if adapter.variant_grid is not None:
+        rows, cols = adapter.variant_grid
+        rates = summary["success_rate_by_variant"]
+        summary["variant_grid"] = {
+            "rows": list(rows),
+            "columns": list(cols),
+            "labels": {c: adapter.variant_grid_labels.get(c, c) for c in cols},
+            "success_rate": [[rates[f"{r}_{c}"] for c in cols] for r in rows],
+        }
     for col in adapter.columns():
-        base = col
-        for v in adapter.variants:
-            if col.startswith(f"{v}_"):
-                base = col[len(v) + 1 :]
+        base = adapter.split_column(col)[1]
         if adapter.outcome(base).stats:
             summary["percentiles"][col] = describe(df[col].to_numpy())
     for name, bound in criteria.items():
@@ -171,6 +177,22 @@ def _fmt(x: Any) -> str:
     return str(x)
 
 
+def grid_markdown(grid: dict[str, Any], runs: int) -> list[str]:
+    """The success rates of a variant grid as a Markdown table (rows by columns)."""
+    cols = grid["columns"]
+    lines = [
+        f"Success rate [%] of {runs} runs, the same dispersed cases in every cell:",
+        "",
+        "| | " + " | ".join(f"`{c}`" for c in cols) + " |",
+        "|---|" + "---:|" * len(cols),
+    ]
+    for r, rates in zip(grid["rows"], grid["success_rate"], strict=True):
+        lines.append(f"| {r} | " + " | ".join(f"{100 * x:.1f}" for x in rates) + " |")
+    lines.append("")
+    lines += [f"- `{c}`: {grid['labels'].get(c, c)}" for c in cols]
+    return lines
+
+
 def summary_markdown(adapter: Adapter, summary: dict[str, Any]) -> str:
     """``summary.md``: the same content as ``summary.json`` for people."""
     lines = [
@@ -183,6 +205,8 @@ def summary_markdown(adapter: Adapter, summary: dict[str, Any]) -> str:
     if "success_rate_by_variant" in summary:
         for v, r in summary["success_rate_by_variant"].items():
             lines.append(f"  - {v}: {100 * r:.2f} %")
+    if "variant_grid" in summary:
+        lines += ["", *grid_markdown(summary["variant_grid"], summary["runs"]), ""]
     if "campaign_hash" in summary:
         lines.append(f"- campaign hash: `{summary['campaign_hash'][:16]}`")
     lines += ["", "## Success criteria", ""]
@@ -210,10 +234,7 @@ def summary_markdown(adapter: Adapter, summary: dict[str, Any]) -> str:
         "|---|---|---|---|---|---|---|---|",
     ]
     for col, d in summary["percentiles"].items():
-        base = col
-        for v in adapter.variants:
-            if col.startswith(f"{v}_"):
-                base = col[len(v) + 1 :]
+        base = adapter.split_column(col)[1]
         unit = adapter.outcome(base).unit
         cells = [_fmt(d[k]) for k in ("p50", "p95", "p99", "max", "mean", "nan")]
         lines.append(f"| `{col}` | {unit} | " + " | ".join(cells) + " |")

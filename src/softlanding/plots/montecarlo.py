@@ -148,6 +148,30 @@ def variant_success(rates: dict[str, float], runs: int, title: str = "Success ra
     return fig
 
 
+def grid_success(grid: dict[str, Any], runs: int, title: str = "Success rate") -> Figure:
+    """Success rates of a variant grid as grouped bars: one group per column (plant case),
+    one bar per row (controller)."""
+    rows, cols = list(grid["rows"]), list(grid["columns"])
+    rates = np.asarray(grid["success_rate"], dtype=float) * 100.0
+    fig = Figure(figsize=(max(5.0, 1.3 * len(cols) + 1.5), 4.0), layout="constrained")
+    ax = fig.add_subplot()
+    width = 0.8 / max(len(rows), 1)
+    x = np.arange(len(cols))
+    for i, r in enumerate(rows):
+        bars = ax.bar(x + (i - (len(rows) - 1) / 2) * width, rates[i], width, label=r)
+        for b, v in zip(bars, rates[i], strict=True):
+            ax.text(b.get_x() + b.get_width() / 2, v + 1, f"{v:.0f}", ha="center",
+                    va="bottom", fontsize=7)  # fmt: skip
+    ax.set_xticks(x, cols)
+    ax.set_ylim(0, 128)  # room above the 100 % bars for the legend
+    ax.set_yticks(np.arange(0, 101, 20))
+    ax.set_ylabel(f"success rate [%] of {runs} runs")
+    ax.set_title(title)
+    ax.legend(loc="upper center", fontsize=8, ncol=len(rows), frameon=False)
+    ax.grid(axis="y", alpha=0.3)
+    return fig
+
+
 def campaign_figures(
     adapter: Any, df: pd.DataFrame, criteria: dict[str, Any], summary: dict[str, Any], figdir: Path
 ) -> list[Path]:
@@ -185,7 +209,14 @@ def campaign_figures(
             b.max if b is not None else None,
         )
         save(fig, f"dist_{name}.png")
-    if adapter.variants:
+    if "variant_grid" in summary:
+        fig = grid_success(
+            summary["variant_grid"],
+            summary["runs"],
+            "Success rate by controller and plant case (same dispersed cases)",
+        )
+        save(fig, "success_by_variant.png")
+    elif adapter.variants:
         fig = variant_success(
             summary["success_rate_by_variant"],
             summary["runs"],

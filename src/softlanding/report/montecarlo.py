@@ -185,6 +185,24 @@ def _violates(values: np.ndarray, b: dict[str, float]) -> np.ndarray:
 # --------------------------------------------------------------------------- headline
 
 
+def variant_grid_table(grid: dict[str, Any], runs: int) -> str:
+    """Success rates of a variant grid (rows by columns, e.g. controllers by plant cases)."""
+    cols = [str(x) for x in grid["columns"]]
+    labels = grid.get("labels") or {}
+    rows, classes = [], []
+    for r, rates in zip(grid["rows"], grid["success_rate"], strict=False):
+        vals = [num(x) for x in rates]
+        rows.append([str(r)] + [("-" if x is None else f"{fmt_num(100 * x, 4)} %") for x in vals])
+        classes.append([""] + ["pass" if x == 1.0 else ("fail" if (x or 0) < 0.9 else "")
+                               for x in vals])  # fmt: skip
+    tab = table(["controller"] + cols, rows, numeric=[False] + [True] * len(cols), cls=classes)
+    legend = "; ".join(f"<code>{esc(c)}</code>: {esc(str(labels.get(c, c)))}" for c in cols)
+    return (
+        f"<p class='note'>Success rate of every controller on every plant case, the same "
+        f"{runs} dispersed cases in every cell.</p>{tab}<p class='note'>{legend}.</p>"
+    )
+
+
 def headline(c: _Campaign, ident: str = "verdict") -> str:
     """Success rate, its interval, per-variant rates and failures per criterion."""
     s = c.run.summary
@@ -195,7 +213,10 @@ def headline(c: _Campaign, ident: str = "verdict") -> str:
     state = "pass" if k == n else ("fail" if rate < 0.9 else "none")
     by = s.get("success_rate_by_variant") or {}
     lines = ""
-    if by:
+    grid = s.get("variant_grid")
+    if isinstance(grid, dict) and grid.get("rows") and grid.get("columns"):
+        lines = variant_grid_table(grid, n)
+    elif by:
         lines = "<p class='note'>By variant (same dispersed cases): " + esc(", ".join(
             f"{v} {fmt_num(100 * r, 4)} %" for v, r in by.items()
         )) + ".</p>"  # fmt: skip
