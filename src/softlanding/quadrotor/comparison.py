@@ -7,9 +7,9 @@ from collections.abc import Callable
 from typing import Any
 
 from softlanding.quadrotor.closed_loop import STATUS
-from softlanding.quadrotor.config import QuadrotorConfig, build_from_config, success_criteria
+from softlanding.quadrotor.config import QuadrotorConfig, build_from_config
 from softlanding.quadrotor.outputs import fmt
-from softlanding.quadrotor.runs import run_case, scalarise
+from softlanding.quadrotor.runs import judged_case
 from softlanding.quadrotor.windsweep import wind_direction
 
 __all__ = ["COMPARE_WIND_MPS", "controller_comparison"]
@@ -41,9 +41,7 @@ def controller_comparison(
                     update={"disturbance": cfg.disturbance.model_copy(update={"wind_mps": wind})}
                 )
                 p, s = build_from_config(c, scenario, ctrl, blade_flapping=flap)
-                res = run_case(p, s, cfg.seed, cache)
-                o = scalarise(res["outcomes"])
-                crit = success_criteria(o, cfg.vehicle.thrust_max_N, scenario)
+                res, o, crit = judged_case(cfg, scenario, p, s, cache)
                 row = {
                     "controller": ctrl,
                     "blade_flapping": flap,

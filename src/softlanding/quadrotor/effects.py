@@ -23,8 +23,8 @@ from collections.abc import Callable
 from typing import Any
 
 from softlanding.quadrotor.closed_loop import STATUS
-from softlanding.quadrotor.config import QuadrotorConfig, build_from_config, success_criteria
-from softlanding.quadrotor.runs import run_case, scalarise
+from softlanding.quadrotor.config import QuadrotorConfig, build_from_config
+from softlanding.quadrotor.runs import judged_case
 
 #: Dryden intensity of the comparison, m/s (MIL-F-8785C "light" W20 = 15 kt)
 W20_COMPARE_MPS = 7.7
@@ -70,9 +70,7 @@ def effects_comparison(
             c = _with_effects(cfg, gear, ge, w20)
             # record as the main comparison does for the report plant (its programs are cached)
             p, s = build_from_config(c, scenario, ctrl, record=not gear, ground_effect_always=gear)
-            res = run_case(p, s, cfg.seed, cache)
-            o = scalarise(res["outcomes"])
-            crit = success_criteria(o, cfg.vehicle.thrust_max_N, scenario)
+            _, o, crit = judged_case(cfg, scenario, p, s, cache)
             row = {
                 "controller": ctrl,
                 "effects": name,

@@ -25,9 +25,14 @@ from softlanding.quadrotor.closed_loop import (
     outcomes,
     simulate,
 )
-from softlanding.quadrotor.config import RULE_TEXT, QuadrotorConfig, criteria_detail
+from softlanding.quadrotor.config import (
+    RULE_TEXT,
+    QuadrotorConfig,
+    criteria_detail,
+    success_criteria,
+)
 
-__all__ = ["FLIGHT_METRICS", "case_summary", "run_case", "scalarise"]
+__all__ = ["FLIGHT_METRICS", "case_summary", "judged_case", "run_case", "scalarise"]
 
 
 def run_case(
@@ -77,6 +82,20 @@ def scalarise(o: dict[str, np.ndarray]) -> dict[str, Any]:
                 v = res[k]
                 res[k] = [math.nan] * len(v) if isinstance(v, list) else math.nan
     return res
+
+
+def judged_case(
+    cfg: QuadrotorConfig,
+    scenario: str,
+    params: SimParams,
+    settings: SimSettings,
+    cache: dict[Any, Any] | None = None,
+) -> tuple[dict[str, Any], dict[str, Any], dict[str, bool]]:
+    """Run one comparison case with ``cfg``'s seed and judge it by the landing criteria of
+    ``scenario`` (``cfg``'s thrust limit): ``(run_case result, plain outcomes, criteria)``."""
+    res = run_case(params, settings, cfg.seed, cache)
+    o = scalarise(res["outcomes"])
+    return res, o, success_criteria(o, cfg.vehicle.thrust_max_N, scenario)
 
 
 def case_summary(
