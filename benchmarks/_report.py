@@ -46,3 +46,33 @@ def update_section(name: str, body: str) -> Path:
     DOC.parent.mkdir(parents=True, exist_ok=True)
     DOC.write_text(text if text.endswith("\n") else text + "\n")
     return DOC
+
+
+def arithmetic_ceiling() -> float:
+    """Best float64 rate [flop/s] of XLA CPU here on ideal work: a degree-16 polynomial
+    (Horner, one multiply-add per coefficient) over 4096 lanes in a compiled loop, one device.
+    """
+    import time
+
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    coeffs = [1.0 / (k + 2) for k in range(16)]
+
+    def body(_, x):
+        acc = jnp.full_like(x, coeffs[-1])
+        for c in coeffs[-2::-1]:
+            acc = c + x * acc
+        return 0.5 * x + 1e-3 * acc  # keeps |x| bounded, feeds the next iteration
+
+    iters, lanes = 2000, 4096
+    f = jax.jit(lambda x: jax.lax.fori_loop(0, iters, body, x))
+    x = jnp.linspace(-0.5, 0.5, lanes)
+    f(x).block_until_ready()
+    best = np.inf
+    for _ in range(5):
+        t0 = time.perf_counter()
+        f(x).block_until_ready()
+        best = min(best, time.perf_counter() - t0)
+    return (2 * 15 + 3) * lanes * iters / best

@@ -27,15 +27,17 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
-from _report import machine_line, update_section  # noqa: E402
+from _plain_gmpsp import make_plain_solve  # noqa: E402
+from _report import arithmetic_ceiling, machine_line, update_section  # noqa: E402
 
+from softlanding.gmpsp import Options, make_solve  # noqa: E402
 from softlanding.lunar.closed_loop import (  # noqa: E402
     ClosedLoopSettings,
     batch_closed_loop,
     nominal_dispersion,
     stack_dispersions,
 )
-from softlanding.lunar.guidance import control_weight, guidance_call  # noqa: E402
+from softlanding.lunar.guidance import PROBLEM, control_weight, guidance_call  # noqa: E402
 from softlanding.lunar.model import make_params  # noqa: E402
 
 softlanding.configure()  # before any computation: float64 and XLA set-up (docs/performance.md)
@@ -124,6 +126,47 @@ def bench_pair(N: int) -> tuple[dict, dict | None]:
     return g, ip
 
 
+def bench_globalisation(N: int = 100) -> dict:
+    """What issue 12's globalisation (trust region, watchdog, regularisation) costs where
+    plain steps converge: the library's jitted solve against the plain fixed-point iteration
+    of ``_plain_gmpsp`` (the solver before it), same problem and arguments, one process,
+    ROUNDS alternating blocks of REPEATS // ROUNDS calls each; medians over all calls."""
+    t = np.linspace(0.0, TF, N + 1)
+    args = (
+        t, X0, np.zeros((N, 3)), TARGET, np.ones((N, 3)), make_params(315.0, "central"),
+        np.full(6, 1e-6),
+    )  # fmt: skip
+    solve = make_solve(PROBLEM, Options(max_iterations=20))
+
+    def library(*a):  # the same four outputs as the plain solve: the same call boundary
+        r = solve(*a)
+        return r.u, r.x, r.status == 0, r.iterations
+
+    lib = jax.jit(library)
+    plain = jax.jit(make_plain_solve(PROBLEM, max_iterations=20))
+    u_l, _, conv_l, it_l = jax.block_until_ready(lib(*args))
+    u_p, _, done, it_p = jax.block_until_ready(plain(*args))
+    times: dict[str, list[float]] = {"library": [], "plain": []}
+    for _ in range(ROUNDS):
+        for name, fn in (("library", lib), ("plain", plain)):
+            for _ in range(WARMUP):
+                jax.block_until_ready(fn(*args))
+            for _ in range(REPEATS // ROUNDS):
+                t0 = time.perf_counter()
+                jax.block_until_ready(fn(*args))
+                times[name].append(time.perf_counter() - t0)
+    return {
+        "N": N,
+        "library": statistics.median(times["library"]),
+        "plain": statistics.median(times["plain"]),
+        "library_p10": float(np.percentile(times["library"], 10)),
+        "plain_p10": float(np.percentile(times["plain"], 10)),
+        "iterations": (int(it_l), int(it_p)),
+        "converged": (bool(conv_l), bool(done)),
+        "du": float(np.max(np.abs(np.asarray(u_l) - np.asarray(u_p)))),
+    }
+
+
 def bench_closed_loop(B: int = 100) -> dict:
     """Batch of B dispersed closed-loop landings (one vmapped, jitted call)."""
     rng = np.random.default_rng(0)
@@ -167,6 +210,8 @@ def bench_closed_loop(B: int = 100) -> dict:
 
 
 def main() -> None:
+    ceiling = arithmetic_ceiling()
+    print(f"arithmetic ceiling {ceiling / 1e9:.1f} Gflop/s", flush=True)
     rows = []
     for N in (100, 400):
         g, ip = bench_pair(N)
@@ -175,13 +220,20 @@ def main() -> None:
         if ip:
             msg += f", IPOPT {ip['solve'] * 1e3:.2f} ms ({ip['iterations']} it)"
         print(msg, flush=True)
+    gl = bench_globalisation()
+    print(
+        f"globalisation: library {gl['library'] * 1e3:.3f} ms, plain {gl['plain'] * 1e3:.3f} ms",
+        flush=True,
+    )
     cl = bench_closed_loop()
     print(f"closed loop: {cl['B']} landings in {cl['run']:.2f} s", flush=True)
 
     lines = [
         "## Lunar guidance: G-MPSP vs CasADi/IPOPT",
         "",
-        f"Command: `python benchmarks/bench_lunar.py`. Machine: {machine_line()}.",
+        f"Command: `python benchmarks/bench_lunar.py`. Machine: {machine_line()}; "
+        f"fixed float64 kernel (`arithmetic_ceiling` in `benchmarks/_report.py`, the machine's "
+        f"speed on this run) {ceiling / 1e9:.1f} Gflop/s.",
         "",
         "Same discrete problem for both: nominal landing of report §3.4 (r0 = (0, 0, 200) m, "
         "v0 = (5, -5, 5) m/s, m0 = 523.5 kg, Isp = 315 s, cut-off 2 m above (100, 20, 0) m, "
@@ -222,7 +274,22 @@ def main() -> None:
                 f"{g['compile']:.2f} | {g['fuel']:.6f} | (CasADi not installed) | - | - | "
                 f"{g['best_block'] * 1e3:.3f} | - |"
             )
+    ratio = gl["library"] / gl["plain"]
     lines += [
+        "",
+        f"Price of robustness (issue 12), N = {gl['N']}: the library's jitted solve (trust "
+        "region on an exact penalty, watchdog, regularised sensitivities) against the plain "
+        "fixed-point G-MPSP iteration it replaced (`benchmarks/_plain_gmpsp.py`, the same "
+        "rollout and sensitivity pass), same arguments, one process, "
+        f"{ROUNDS} alternating blocks: **{gl['library'] * 1e3:.3f} ms against "
+        f"{gl['plain'] * 1e3:.3f} ms, {ratio:.2f}x** on medians "
+        f"({gl['library_p10'] * 1e3:.3f} / {gl['plain_p10'] * 1e3:.3f} ms at the 10th "
+        f"percentile, {gl['library_p10'] / gl['plain_p10']:.2f}x); iterations "
+        f"{gl['iterations'][0]} / {gl['iterations'][1]}, "
+        f"{'both converged' if all(gl['converged']) else 'NOT both converged'}, "
+        f"max |u difference| {gl['du']:.1e} m/s². (Both jitted, "
+        "NumPy arguments in and the same four outputs out (controls, states, converged, "
+        "iterations), not the packed call of the *solve* column.)",
         "",
         f"Closed loop (batch, for the Monte Carlo budget): {cl['B']} dispersed landings, "
         f"{cl['solves']} G-MPSP re-solves each (N = {cl['steps']}, 1 Hz, warm-started), truth "

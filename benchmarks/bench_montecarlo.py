@@ -40,7 +40,7 @@ import softlanding
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import jax  # noqa: E402
-from _report import machine_line, update_section  # noqa: E402
+from _report import arithmetic_ceiling, machine_line, update_section  # noqa: E402
 
 from softlanding.montecarlo import load_adapter, load_campaign, make_campaign  # noqa: E402
 from softlanding.montecarlo.config import criteria_of  # noqa: E402
@@ -88,32 +88,6 @@ def quadrotor_flops_per_run(nominal, sim_time_s: np.ndarray) -> float:
     blk = cl.NOISE_BLOCK
     flown = np.minimum(np.ceil(np.round(sim_time_s / float(p.ctrl.dt)) / blk) * blk, st.n_steps)
     return (step + noise / blk) * float(np.mean(flown))
-
-
-def arithmetic_ceiling() -> float:
-    """Best float64 rate [flop/s] of XLA CPU here on ideal work: a degree-16 polynomial
-    (Horner, one multiply-add per coefficient) over 4096 lanes in a compiled loop, one device.
-    """
-    import jax.numpy as jnp
-
-    coeffs = [1.0 / (k + 2) for k in range(16)]
-
-    def body(_, x):
-        acc = jnp.full_like(x, coeffs[-1])
-        for c in coeffs[-2::-1]:
-            acc = c + x * acc
-        return 0.5 * x + 1e-3 * acc  # keeps |x| bounded, feeds the next iteration
-
-    iters, lanes = 2000, 4096
-    f = jax.jit(lambda x: jax.lax.fori_loop(0, iters, body, x))
-    x = jnp.linspace(-0.5, 0.5, lanes)
-    f(x).block_until_ready()
-    best = np.inf
-    for _ in range(5):
-        t0 = time.perf_counter()
-        f(x).block_until_ready()
-        best = min(best, time.perf_counter() - t0)
-    return (2 * 15 + 3) * lanes * iters / best
 
 
 def lunar_kernel_profile(lanes: int = 64, reps: int = 20) -> dict[str, dict[str, float]]:

@@ -611,37 +611,30 @@ def make_solve(problem: Problem, options: Options = Options()) -> Callable[..., 
         def cond(c):
             return c[6] == Status.RUNNING
 
-        def body(c, nested=True):
-            it, u, xs, y, e, lam_old, _, he, hc, delta, mu, perturbed, trusting, wd, best = c
+        def linearise(xs, u, e, perturbed):
+            """The G-MPSP step at ``u`` and what it means for the iteration."""
             Bs, lam, u_gmpsp, full, normal, deficient = linear_steps(xs, u, e)
             singular = deficient & perturbed
             perturb = deficient & ~perturbed
             finite_upd = perturb | (jnp.all(jnp.isfinite(full)) & jnp.all(jnp.isfinite(lam)))
-            # trials in one loop (the trial is traced once); while trusting there is one trial
-            # (a whole step passes if finite, a truncated one must pass the test) and a
-            # failed one sends the solve back to the checkpoint
-            f0 = jnp.float64(0.0)
-            no = jnp.bool_(False)
-            res0 = (u, xs, y, e, no, no, delta, mu, f0, f0)
+            return (Bs, lam, u_gmpsp, full, normal, singular, perturb, finite_upd)
 
-            def more(tc):
-                k, res = tc
-                go_on = (~res[4]) & (k < trials) & ~singular & finite_upd & ~trusting
-                return (k == 0) | go_on
+        def body(c, lin, k):
+            """One trial of iteration ``it`` (the ``k``-th from the same linearisation).
 
-            def again(tc):
-                k, res = tc
-                first = k == 0
-                return k + 1, trial(
-                    u, e, Bs, u_gmpsp, full, normal, res[6], res[7], first & perturb,
-                    first & trusting,
-                )  # fmt: skip
-
-            if nested:
-                _, res = jax.lax.while_loop(more, again, (jnp.int32(0), res0))
-            else:  # trusting (plain phase): the loop above would run exactly this one trial
-                res = trial(u, e, Bs, u_gmpsp, full, normal, delta, mu, perturb, trusting)
+            Returns the next carry and whether the trial ended the iteration (accepted, or no
+            further trial is allowed); otherwise only the radius and penalty change and the
+            next trial reuses ``lin``. While trusting there is exactly one trial: a whole step
+            passes if finite, a truncated one must pass the test, and a failed one sends the
+            solve back to the watchdog checkpoint."""
+            it, u, xs, y, e, lam_old, _, he, hc, delta, mu, perturbed, trusting, wd, best = c
+            Bs, lam, u_gmpsp, full, normal, singular, perturb, finite_upd = lin
+            first = k == 0
+            res = trial(
+                u, e, Bs, u_gmpsp, full, normal, delta, mu, first & perturb, first & trusting
+            )
             u_n, xs_n, y_n, e_n, accept, converged, delta_n, mu_n, merit_n, pred = res
+            retry = (~accept) & (k + 1 < trials) & ~singular & finite_upd & ~trusting
             back_nonfinite = trusting & ~accept & ~singular & finite_upd
             # watchdog (Chamberlain et al. 1982): progress is measured against the checkpoint
             merit_best = best[4] + mu_n * best[5]
@@ -657,18 +650,22 @@ def make_solve(problem: Problem, options: Options = Options()) -> Callable[..., 
             apply = accept & ~singular & finite_upd
             it_n = jnp.where(apply, it + 1, it)
             status = jnp.where(
-                singular,
-                Status.SINGULAR,
+                retry,
+                Status.RUNNING,
                 jnp.where(
-                    ~finite_upd,
-                    Status.NONFINITE,
+                    singular,
+                    Status.SINGULAR,
                     jnp.where(
-                        ~apply,
-                        Status.NO_PROGRESS,
+                        ~finite_upd,
+                        Status.NONFINITE,
                         jnp.where(
-                            converged,
-                            Status.CONVERGED,
-                            jnp.where(it_n >= cap, Status.MAX_ITERATIONS, Status.RUNNING),
+                            ~apply,
+                            Status.NO_PROGRESS,
+                            jnp.where(
+                                converged,
+                                Status.CONVERGED,
+                                jnp.where(it_n >= cap, Status.MAX_ITERATIONS, Status.RUNNING),
+                            ),
                         ),
                     ),
                 ),
@@ -686,23 +683,34 @@ def make_solve(problem: Problem, options: Options = Options()) -> Callable[..., 
                 (u_n, xs_n, y_n, e_n, 0.5 * _cost(u_n, R, dt), jnp.linalg.norm(scale * e_n)),
                 best,
             )
-            return (
-                it_n, u_o, xs_o, y_o, e_o, lam_o, status, he, hc,
-                jnp.where(apply, delta_n, delta), jnp.where(apply, mu_n, mu), perturb & apply,
-                trusting & ~back, jnp.where(apply, wd_n, wd), best_n,
+            # a rejected trial carries its radius and penalty to the next one
+            delta_o = jnp.where(apply | retry, delta_n, delta)
+            mu_o = jnp.where(apply | retry, mu_n, mu)
+            out = (
+                it_n, u_o, xs_o, y_o, e_o, lam_o, status, he, hc, delta_o, mu_o,
+                perturb & apply, trusting & ~back, jnp.where(apply, wd_n, wd), best_n,
             )  # fmt: skip
+            return out, ~retry
 
-        # Plain phase first: while the watchdog trusts the plain G-MPSP steps, an iteration
-        # runs exactly one trial, so it is traced without the inner trial loop. That keeps the
-        # loop flat (XLA CPU compiles it as one function, docs/performance.md) and a problem
-        # that converges on plain steps (the lunar guidance, 2 iterations) as fast as the
-        # solver was before globalisation. The globalised loop then takes over from the same
-        # carry (zero iterations when the plain phase has finished the solve); the iterates
-        # are the same as those of the globalised loop alone.
-        out = jax.lax.while_loop(
-            lambda c: cond(c) & c[12], functools.partial(body, nested=False), carry0
+        def loop_body(gc):
+            # the linearisation is recomputed only after an iteration has ended
+            c, lin, k, fresh = gc
+            lin = jax.lax.cond(fresh, lambda: linearise(c[2], c[1], c[4], c[11]), lambda: lin)
+            c_n, ended = body(c, lin, k)
+            return c_n, lin, jnp.where(ended, 0, k + 1), ended
+
+        # One flat loop, one trial per pass. XLA CPU compiles a flat loop as one function
+        # (docs/performance.md); the trials nested in the iteration loop, or a plain-phase loop
+        # followed by a globalised one (even one that runs zero times), made the lunar solve
+        # 8-15 % slower. While the watchdog trusts plain steps every pass is one
+        # linearisation and one trial, the plain G-MPSP iteration; a rejected trust-region
+        # trial keeps the linearisation for the next pass (one rollout per trial).
+        lin0 = jax.tree_util.tree_map(
+            jnp.zeros_like, jax.eval_shape(linearise, xs0, u0, e0, jnp.bool_(False))
         )
-        out = jax.lax.while_loop(cond, body, out)
+        out = jax.lax.while_loop(
+            lambda gc: cond(gc[0]), loop_body, (carry0, lin0, jnp.int32(0), jnp.bool_(True))
+        )[0]
         it, u, xs, y, e, lam, status, he, hc = out[:9]
         return Result(
             t=t,
