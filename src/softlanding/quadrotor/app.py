@@ -170,8 +170,7 @@ def _run_locked(
                 f"# Last metre: effects on and off, scenario {scenario}, seed {cfg.seed}\n\n"
                 "Wind and blade flapping as configured; Dryden W20 = "
                 f"{W20_COMPARE_MPS:g} m/s (MIL-F-8785C light); ground effect Sanchez-Cuevas "
-                "(docs/quadrotor.md, Comparison with the last metre).\n\n"
-                + markdown_table(effects)
+                "(docs/quadrotor.md, Comparison with the last metre).\n\n" + markdown_table(effects)
             )
             write_rows_csv(tmp / "last_metre.csv", effects)
     qplots.close_all()

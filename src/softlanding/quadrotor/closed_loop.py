@@ -44,6 +44,7 @@ from softlanding.core.runtime import require_x64
 from softlanding.core.smalllinalg import mv
 from softlanding.quadrotor import deck, ekf, turbulence
 from softlanding.quadrotor.aero import wind_at
+from softlanding.quadrotor.contact import clearance
 from softlanding.quadrotor.controller import (
     ControllerParams,
     ControllerSettings,
@@ -60,7 +61,7 @@ from softlanding.quadrotor.plant import (
     PlantParams,
     dynamics,
     euler_accel,
-    ground_terms,
+    gear_state,
 )
 
 #: status codes (``SimOutput.status``)
@@ -438,26 +439,53 @@ def _gear_events(
 
     ``airborne``: the status before any contact (running, upset, deck_not_followed). ``crash``
     (the caller's, from the vertical speed and the tilt) judges the first contact; on a deck
-    (``on_deck``) the speed into the surface and the tilt from its normal do."""
+    (``on_deck``) the speed into the surface and the tilt from its normal do.
+
+    Before the first contact, while no foot can reach the surface (``contact.clearance``), the
+    outcome is known without the contact model: no contact, the record unchanged and the
+    airborne status (``lax.cond``; a select under ``jax.vmap``). Returns the status, whether
+    this step is the first contact, the record, the speed into the surface and the tilt from
+    its normal (the last two only meaningful at the first contact)."""
+    g = p.plant.ground
+    pose = deck.surface_pose(t_new, g.surface)  # once for the contact and what follows
+    far = ~jnp.isfinite(carry.gear[G_T_TD]) & (clearance(x_new[POS], g.gear, pose) > 0.0)
+
+    def clear():
+        status = jnp.where(~finite, NONFINITE, airborne).astype(carry.status.dtype)
+        zero = jnp.zeros((), x_new.dtype)
+        return status, jnp.bool_(False), carry.gear, zero, zero
+
+    def near():
+        return _gear_contact_events(
+            x_new, t_new, dt, p, carry, finite, crash, airborne, on_deck, pose
+        )
+
+    return jax.lax.cond(far, clear, near)
+
+
+def _gear_contact_events(
+    x_new, t_new, dt, p: SimParams, carry: _Carry, finite, crash, airborne, on_deck, pose
+):  # fmt: skip
+    """:func:`_gear_events` with the contact model evaluated (``pose`` of the surface)."""
     g = p.plant.ground
     gear = carry.gear
     touched = jnp.isfinite(gear[G_T_TD])
-    _, cs = ground_terms(t_new, x_new, g)
+    R = R_t(x_new[ATT])
+    cs = gear_state(t_new, x_new, g, R, pose)
     first = ~touched & jnp.any(cs.gap < 0.0)
     # speed of the CoG relative to the surface point below it, along the surface normal
-    c, n, _, _ = deck.surface_pose(t_new, g.surface)
-    v_surf = deck.point_velocity(x_new[None, POS], t_new, g.surface)[0]
+    c, n, c_dot, om_s = pose
+    v_surf = c_dot + jnp.cross(om_s, x_new[POS] - c)  # deck.point_velocity at the CoG
     v_rel = x_new[VEL] - v_surf
     v_in = -jnp.sum(v_rel * n)
     now = touched | first
     feet = g.gear.feet
     tip_angle = jnp.arctan2(jnp.mean(jnp.sqrt(jnp.sum(feet[:, :2] ** 2, 1))), -jnp.mean(feet[:, 2]))
     # tilt relative to the surface normal
-    zb = R_t(x_new[ATT])[:, 2]
+    zb = R[:, 2]
     tilt_rel = jnp.arccos(jnp.clip(jnp.sum(zb * n), -1.0, 1.0))
     om_b = mv(R_r(x_new[ATT]), x_new[RATE])
-    _, _, _, om_s = deck.surface_pose(t_new, g.surface)
-    om_rel = mv(R_t(x_new[ATT]), om_b) - om_s
+    om_rel = mv(R, om_b) - om_s
     still = (
         jnp.all(cs.load > 0.0)
         & (jnp.sqrt(jnp.sum(v_rel**2)) < SETTLE_SPEED_MPS)
@@ -504,7 +532,6 @@ def _gear_events(
             ),
         ),
     )
-    del herr
     return status.astype(carry.status.dtype), first, new_gear, v_in, tilt_rel
 
 

@@ -98,13 +98,59 @@ class ContactState(NamedTuple):
     moment: jax.Array
 
 
+def body_arms(body_pts: jax.Array, R: jax.Array) -> jax.Array:
+    """``R b_i`` for body-fixed points ``b_i`` (rows of ``body_pts``, (N, 3)) [m], written as a
+    broadcast multiply-sum (XLA CPU runs a tiny ``dot`` inside the time loop as a slow kernel
+    call)."""
+    return jnp.sum(body_pts[:, None, :] * R[None, :, :], axis=2)
+
+
 def points_and_velocities(x_pos, x_vel, eul, eul_rate, body_pts, R=None):
     """Inertial positions and velocities of body-fixed points ``body_pts`` (N, 3); ``R`` =
     ``R_t(eul)`` when the caller has it."""
     R = R_t(eul) if R is None else R
-    arm = body_pts @ R.T
+    arm = body_arms(body_pts, R)
     om = mv(R, mv(R_r(eul), eul_rate))
     return x_pos + arm, x_vel + jnp.cross(om, arm), R
+
+
+def clearance(pos: jax.Array, gp: GearParams, pose: tuple) -> jax.Array:
+    """Lower bound [m] on every foot's gap: the CoG's height above the surface plane minus the
+    farthest foot's distance from the CoG. Foot ``i`` is at ``pos + R b_i``, so its gap
+    ``(pos - c) . n + (R b_i) . n >= (pos - c) . n - |b_i|`` whatever the attitude; a positive
+    clearance means no foot touches (every leg load is exactly zero)."""
+    c, n = pose[0], pose[1]
+    reach = jnp.sqrt(jnp.max(jnp.sum(gp.feet * gp.feet, axis=1)))
+    return jnp.sum((pos - c) * n) - reach
+
+
+def contact_wrench(
+    t: jax.Array,
+    pos: jax.Array,
+    vel: jax.Array,
+    eul: jax.Array,
+    eul_rate: jax.Array,
+    gp: GearParams,
+    sp: deck.Surface,
+    pose: tuple,
+    R: jax.Array | None = None,
+) -> tuple[jax.Array, jax.Array]:
+    """The legs' force (3,) N inertial and moment (3,) N m body, as :func:`contact`, skipped
+    (``lax.cond``: zeros) while :func:`clearance` is positive, where they are exactly zero.
+
+    That is most of a landing: the plant evaluates this in every RK4 stage, and the skip makes
+    the gear cost almost nothing until the feet are within reach of the surface (under
+    ``jax.vmap`` the ``cond`` becomes a select and both branches run, as before)."""
+
+    def touching():
+        cs = contact(t, pos, vel, eul, eul_rate, gp, sp, pose, R)
+        return cs.force, cs.moment
+
+    def clear():
+        z = jnp.zeros(3, pos.dtype)
+        return z, z
+
+    return jax.lax.cond(clearance(pos, gp, pose) > 0.0, clear, touching)
 
 
 def contact(
@@ -122,9 +168,9 @@ def contact(
     :func:`~softlanding.quadrotor.deck.surface_pose` at ``t`` when the caller has it."""
     p, v, R = points_and_velocities(pos, vel, eul, eul_rate, gp.feet, R)
     c, n, c_dot, om_s = deck.surface_pose(t, sp) if pose is None else pose
-    gap = (p - c) @ n
+    gap = jnp.sum((p - c) * n, axis=1)
     v_rel = v - (c_dot + jnp.cross(om_s, p - c))
-    vn = v_rel @ n
+    vn = jnp.sum(v_rel * n, axis=1)
     in_contact = gap < 0.0
     load = jnp.where(in_contact, jnp.maximum(0.0, -gp.stiffness * gap - gp.damping * vn), 0.0)
     load = gp.on * load
@@ -132,5 +178,6 @@ def contact(
     ft = -(gp.mu * load / jnp.sqrt(jnp.sum(u * u, axis=1) + gp.v_eps**2))[:, None] * u
     f = load[:, None] * n[None, :] + ft
     force = jnp.sum(f, axis=0)
-    moment = jnp.sum(jnp.cross(gp.feet, f @ R), axis=0)  # f @ R = (R^T f_i) per row
+    f_body = jnp.sum(f[:, :, None] * R[None, :, :], axis=1)  # R^T f_i per row (f @ R)
+    moment = jnp.sum(jnp.cross(gp.feet, f_body), axis=0)
     return ContactState(gap, load, force, moment)

@@ -161,7 +161,7 @@ def height_below(p: jax.Array, t: jax.Array, sp: Surface, pose=None) -> jax.Arra
     if isinstance(sp, FlatGround):
         return p[:, 2] - sp.centre[2]
     c, n, _, _ = surface_pose(t, sp) if pose is None else pose
-    return (p - c) @ n
+    return jnp.sum((p - c) * n, axis=1)
 
 
 def point_velocity(p: jax.Array, t: jax.Array, sp: Surface) -> jax.Array:

@@ -45,9 +45,7 @@ def _with_effects(cfg: QuadrotorConfig, gear: bool, ge: str, w20: float) -> Quad
         "turbulence": cfg.turbulence.model_copy(
             update={"model": "dryden" if gear else "gauss_markov", "w20_mps": w20}
         ),
-        "disturbance": cfg.disturbance.model_copy(
-            update={"gust_sigma_mps": 0.0} if gear else {}
-        ),
+        "disturbance": cfg.disturbance.model_copy(update={"gust_sigma_mps": 0.0} if gear else {}),
     }
     return cfg.model_copy(update=upd)
 

@@ -103,17 +103,41 @@ def ground_terms(
     is skipped: gains 1, no contact."""
     R = R_t(x[ATT]) if R is None else R
     pose = _deck.surface_pose(t, g.surface)  # once for both models
+    return _gain(t, x, g, R, pose), gear_state(t, x, g, R, pose)
+
+
+def _gain(t: jax.Array, x: jax.Array, g: GroundModel, R: jax.Array, pose: tuple) -> jax.Array:
     if g.effect is None:
-        gain = jnp.ones(4, x.dtype)
-    else:
-        hubs, _, _ = _contact.points_and_velocities(x[POS], x[VEL], x[ATT], x[RATE], g.rotors, R)
-        gain = _ground.thrust_gain(_deck.height_below(hubs, t, g.surface, pose), g.effect)
+        return jnp.ones(4, x.dtype)
+    hubs = x[POS] + _contact.body_arms(g.rotors, R)  # positions only: no velocities needed
+    return _ground.thrust_gain(_deck.height_below(hubs, t, g.surface, pose), g.effect)
+
+
+def gear_state(
+    t: jax.Array, x: jax.Array, g: GroundModel, R: jax.Array | None = None, pose=None
+) -> _contact.ContactState:
+    """The legs' contact state at ``(t, x)`` alone (gaps, loads, force, moment); with the gear
+    off: infinite gaps, no loads."""
     if g.gear is None:
         z3, big = jnp.zeros(3, x.dtype), jnp.full(4, jnp.inf, x.dtype)
-        cs = _contact.ContactState(big, jnp.zeros(4, x.dtype), z3, z3)
-    else:
-        cs = _contact.contact(t, x[POS], x[VEL], x[ATT], x[RATE], g.gear, g.surface, pose, R)
-    return gain, cs
+        return _contact.ContactState(big, jnp.zeros(4, x.dtype), z3, z3)
+    pose = _deck.surface_pose(t, g.surface) if pose is None else pose
+    return _contact.contact(t, x[POS], x[VEL], x[ATT], x[RATE], g.gear, g.surface, pose, R)
+
+
+def ground_wrench(
+    t: jax.Array, x: jax.Array, g: GroundModel, R: jax.Array
+) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """What the plant needs of the ground: rotor gains (4,), leg force (3,) N inertial and
+    moment (3,) N m body (:func:`softlanding.quadrotor.contact.contact_wrench`: skipped while
+    no foot can reach the surface)."""
+    pose = _deck.surface_pose(t, g.surface)
+    gain = _gain(t, x, g, R, pose)
+    if g.gear is None:
+        z3 = jnp.zeros(3, x.dtype)
+        return gain, z3, z3
+    f, m = _contact.contact_wrench(t, x[POS], x[VEL], x[ATT], x[RATE], g.gear, g.surface, pose, R)
+    return gain, f, m
 
 
 def allocation_matrix(arm: jax.Array, kappa: jax.Array) -> jax.Array:
@@ -202,9 +226,8 @@ def dynamics(t: jax.Array, x: jax.Array, u: jax.Array, p: PlantParams) -> jax.Ar
     eul = x[ATT]
     rt = R_t(eul)
     if p.ground is not None:
-        gain, cs = ground_terms(t, x, p.ground, rt)
+        gain, f_c, m_c = ground_wrench(t, x, p.ground, rt)
         u = jnp.concatenate([u[:4] * gain, u[4:]])
-        f_c, m_c = cs.force, cs.moment
     wrench = mv(allocation_matrix(p.arm, p.kappa), u[:4])
     # aerodynamic forces on the air-relative velocity in body axes (aero.py)
     vel_air_b = mv(rt.T, x[VEL] - u[4:7])

@@ -84,10 +84,11 @@ def scales(h_m: jax.Array, w20: jax.Array):
     """Low-altitude ``(L_u, L_v, L_w)`` [m] and ``(sigma_u, sigma_v, sigma_w)`` [m/s]."""
     h_ft = jnp.clip(h_m, H_MIN_M, H_MAX_M) / FT_M
     den = 0.177 + 0.000823 * h_ft
-    l_uv = h_ft / den**1.2 * FT_M
+    d04 = den**0.4  # one pow (an exp and a log) for both exponents: den^1.2 = (den^0.4)^3
+    l_uv = h_ft / (d04 * d04 * d04) * FT_M
     l_w = h_ft * FT_M
     s_w = 0.1 * w20
-    s_uv = s_w / den**0.4
+    s_uv = s_w / d04
     return jnp.stack([l_uv, l_uv, l_w]), jnp.stack([s_uv, s_uv, s_w])
 
 
@@ -102,13 +103,29 @@ def psd(omega: jax.Array, sigma: jax.Array, length: jax.Array, v: jax.Array, axi
     return phi / v
 
 
+def _series_coefficients(n: int, terms: int = 16) -> list[float]:
+    """``c_k = 1 / ((n + 1)(n + 2) ... (n + 1 + k))``, k = 0 .. terms - 1 (Python floats)."""
+    c, out = 1.0, []
+    for k in range(terms):
+        c /= n + 1 + k
+        out.append(c)
+    return out
+
+
 def _gamma_lower(n: int, x: jax.Array) -> jax.Array:
     """``int_0^x s^n e^{-s} ds`` (n = 0, 1, 2): series for x <= 1 (no cancellation), closed
-    form above."""
-    terms = [x ** (n + 1) / (n + 1)]
-    for k in range(1, 16):
-        terms.append(terms[-1] * x / (n + 1 + k))
-    series = jnp.exp(-x) * sum(terms)
+    form above.
+
+    The series is ``e^{-x} x^{n+1} sum_k c_k x^k`` with ``c_k`` of
+    :func:`_series_coefficients` (16 terms: a relative truncation error below
+    ``x^16 / 16! < 5e-14`` for ``x <= 1``), evaluated by Horner's rule with constant
+    coefficients (multiply-adds, no divisions in the time loop)."""
+    coeffs = _series_coefficients(n)
+    acc = jnp.full_like(x, coeffs[-1])
+    for c in coeffs[-2::-1]:
+        acc = c + x * acc
+    xn = x if n == 0 else (x * x if n == 1 else x * x * x)
+    series = jnp.exp(-x) * xn * acc
     if n == 0:
         closed = -jnp.expm1(-x)
     elif n == 1:
