@@ -123,14 +123,18 @@ def main() -> None:
         " took 0.11-0.28 s from run to run, measured 2026-12-17: the best is the least"
         " disturbed).",
         "",
-        "| controller | compile [s] | run [s] | real-time factor | us/step | status |",
-        "|---|---|---|---|---|---|",
+        "| controller | compile [s] | run [s] | real-time factor (horizon) | us/step |"
+        " simulated [s] | real-time factor (simulated) | status |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         lines.append(
             f"| {r['controller']} | {r['compile_s']:.1f} | {r['run_s']:.3f} | {r['rtf']:.0f}x |"
-            f" {r['us_per_step']:.1f} | {r['status']} |"
+            f" {r['us_per_step']:.1f} | {r['sim_s']:.2f} | {r['sim_s'] / r['run_s']:.0f}x |"
+            f" {r['status']} |"
         )
+    plain = rows[0]
+    lm_rt = lm["sim_s"] / lm["run_s"]
     lines += [
         "",
         f"Batch of {BATCH} landings with `jax.vmap` (adaptive controller, masses dispersed 2 %):"
@@ -138,17 +142,21 @@ def main() -> None:
         f" aggregate {b['rtf_aggregate']:.0f}x real time ({b['us_per_run_step']:.1f} us per"
         f" run-step), {b['touchdowns']}/{BATCH} touchdowns.",
         "",
-        "The landing touches down at ~15 s; the time loop stops after the noise block of the"
-        " touchdown (under `jax.vmap`, after the last lane's), so us/step is averaged over the"
-        " 20 000-step horizon. Target of the issue: >= 100x real time"
-        " for one landing after compilation; see docs/quadrotor.md (Performance).",
+        f"The adaptive landing touches down at {plain['sim_s']:.1f} s; the time loop stops"
+        " after the noise block of the touchdown (under `jax.vmap`, after the last lane's), so"
+        f" us/step is averaged over the {DURATION_S * RATE_HZ:.0f}-step horizon. *real-time"
+        " factor (horizon)* is the horizon over the wall time, *(simulated)* the simulated"
+        " time (to touchdown, or until settled with the gear) over the wall time, the stricter"
+        " measure. Target of the issue: >= 100x real time for one landing after compilation;"
+        " see docs/quadrotor.md (Performance).",
         "",
         "Last row (issue 17): Sanchez-Cuevas ground effect per rotor, landing gear (contact"
         " forces in every RK4 stage, run on until settled) and Dryden turbulence (W20 = 5 m/s),"
-        f" {DURATION_LAST_METRE_S:g} s horizon (touchdown ~21.6 s: the ground cushion delays"
-        " it; the loop stops once settled); the real-time factor is the horizon over the wall"
-        f" time, and {lm['sim_s']:.1f} s simulated over the wall time gives"
-        f" {lm['sim_s'] / lm['run_s']:.0f}x.",
+        f" {DURATION_LAST_METRE_S:g} s horizon (settled at {lm['sim_s']:.1f} s: the ground"
+        " cushion delays the touchdown; the loop stops once settled). Issue 17's target,"
+        f" >= 100x with every effect on: **{lm_rt:.0f}x of the simulated time"
+        f" ({'met' if lm_rt >= 100 else 'missed'}), {lm['rtf']:.0f}x of the horizon"
+        f" ({'met' if lm['rtf'] >= 100 else 'missed'})**.",
     ]
     md = "\n".join(lines)
     print(md)
