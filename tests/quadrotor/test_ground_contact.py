@@ -220,3 +220,59 @@ def test_touchdown_at_30_degrees_tips_over_past_the_static_tip_angle(r_foot, leg
     assert bool(tilt[-1] > tip_angle) is tips  # numpy bools are never `is True`
     if not tips:
         assert tilt[-1] < 1.0  # back on its four feet
+
+
+# ------------------------------------------------------------------ the skip of the contact model
+_SKIP_CASES = [
+    ("flat", None, 0.0),
+    ("deck", "sea_state_6", 0.7),
+    ("deck", "small_vessel", 2.3),
+]
+
+
+@pytest.mark.parametrize(("kind", "motion", "t"), _SKIP_CASES)
+def test_clearance_bounds_every_foot_gap_and_the_skipped_wrench_is_the_model(kind, motion, t):
+    """``contact.clearance`` is a lower bound on every foot's gap whatever the attitude, and the
+    plant's ``contact_wrench`` (which skips the model while the clearance is positive) gives
+    exactly zero there and the full model's force and moment otherwise, on flat ground and on
+    moving decks."""
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+
+    gear = _plant().ground.gear
+    surface = deck.flat_ground(0.0) if kind == "flat" else deck.named_surface(motion, (0, 0, 0))
+
+    c_z = float(deck.surface_pose(f(t), surface)[0][2])  # heights are taken above the centre
+
+    @jax.jit
+    def evaluate(pos, vel, eul, rates):
+        pose = deck.surface_pose(f(t), surface)
+        cs = contact.contact(f(t), pos, vel, eul, rates, gear, surface, pose)
+        wrench = contact.contact_wrench(f(t), pos, vel, eul, rates, gear, surface, pose)
+        return cs, contact.clearance(pos, gear, pose), wrench
+
+    ang = st.floats(-math.pi, math.pi)
+    small = st.floats(-2.0, 2.0)
+    seen = {"clear": 0, "near": 0}
+
+    @settings(max_examples=60, deadline=None)
+    @given(st.floats(-0.1, 0.6), ang, st.floats(-1.5, 1.5), ang, small, small, small)
+    def check(z, phi, theta, psi, vx, vz, rate):
+        cs, bound, (force, moment) = evaluate(
+            f([0.1, -0.05, c_z + z]), f([vx, 0.3, vz]), f([phi, theta, psi]), f([rate, -rate, 0.5])
+        )
+        bound = float(bound)
+        assert bound <= float(np.min(np.asarray(cs.gap))) + 1e-12
+        if bound > 0.0:
+            seen["clear"] += 1
+            assert np.all(np.asarray(cs.load) == 0.0)
+            assert np.all(np.asarray(force) == 0.0) and np.all(np.asarray(moment) == 0.0)
+            assert np.all(np.asarray(cs.force) == 0.0) and np.all(np.asarray(cs.moment) == 0.0)
+        else:
+            seen["near"] += 1
+            scale = 1.0 + float(np.max(np.abs(np.asarray(cs.force))))
+            np.testing.assert_allclose(force, cs.force, rtol=1e-13, atol=1e-13 * scale)
+            np.testing.assert_allclose(moment, cs.moment, rtol=1e-13, atol=1e-13 * scale)
+
+    check()
+    assert seen["clear"] > 0 and seen["near"] > 0  # both branches were exercised
