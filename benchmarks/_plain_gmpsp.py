@@ -1,8 +1,11 @@
-"""Reference for the benchmarks: the plain G-MPSP fixed-point iteration, unglobalised.
+"""Reference for the benchmarks: a minimal plain G-MPSP fixed-point iteration, unglobalised.
 
 This is the update of :mod:`softlanding.gmpsp.solver` (report eq. 1.49, derived in its module
 docstring) applied with full steps and no merit function, trust region, watchdog or
-regularisation: what the solver was before issue 12 made it robust. It exists only so that
+regularisation, and also without what the solver had before issue 12 made it robust (Jacobi
+scaling of ``A_lambda``, the rank test and its statuses, the error and cost histories,
+relaxation): the least an iteration can do, so the measured ratio is an upper bound on the
+price of robustness. It exists only so that
 ``bench_lunar.py`` can measure, in the same run, what the globalisation costs on a problem
 that converges with plain steps. It uses the library's own building blocks
 (:func:`softlanding.gmpsp.solver.rollout`, :func:`softlanding.gmpsp.solver.sensitivities`), so

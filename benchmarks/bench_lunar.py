@@ -278,9 +278,10 @@ def main() -> None:
     lines += [
         "",
         f"Price of robustness (issue 12), N = {gl['N']}: the library's jitted solve (trust "
-        "region on an exact penalty, watchdog, regularised sensitivities) against the plain "
-        "fixed-point G-MPSP iteration it replaced (`benchmarks/_plain_gmpsp.py`, the same "
-        "rollout and sensitivity pass), same arguments, one process, "
+        "region on an exact penalty, watchdog, regularised sensitivities) against a minimal "
+        "plain fixed-point G-MPSP iteration (`benchmarks/_plain_gmpsp.py`: the same rollout "
+        "and sensitivity pass, without scaling, rank test, statuses or histories, so the ratio "
+        "is an upper bound), same arguments, one process, "
         f"{ROUNDS} alternating blocks: **{gl['library'] * 1e3:.3f} ms against "
         f"{gl['plain'] * 1e3:.3f} ms, {ratio:.2f}x** on medians "
         f"({gl['library_p10'] * 1e3:.3f} / {gl['plain_p10'] * 1e3:.3f} ms at the 10th "

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from functools import partial
 
 import jax
 import jax.numpy as jnp
@@ -203,3 +204,98 @@ def test_a_deck_faster_than_the_vehicle_fails_with_its_own_status(deck_landings)
     assert STATUS[int(o["status"])] == "deck_not_followed"
     assert float(o["deck_tracking_error_max_m"]) > 0.3
     assert not success_criteria(o, tmax, "deck")["touchdown"]
+
+
+# ------------------------------------------------------------------------- a random JONSWAP sea
+def test_jonswap_spectrum_and_its_discretised_sea():
+    """DNV-RP-C205 section 3.5.5: gamma = 1 is Pierson-Moskowitz; the spectrum carries about
+    H_s^2 / 16 and peaks at 2 pi / T_p; the random-phase sea has that variance, and the same seed
+    gives the same sea."""
+    hs, tp = 1.2, 7.0
+    wp = 2 * math.pi / tp
+    w = np.linspace(0.05, 12.0, 200_001)
+    pm = 5 / 16 * hs**2 * wp**4 * w**-5 * np.exp(-1.25 * (w / wp) ** -4)
+    np.testing.assert_allclose(deck.jonswap_spectrum(w, hs, tp, 1.0), pm, rtol=1e-14)
+    s = deck.jonswap_spectrum(w, hs, tp)
+    m0 = float(np.sum(0.5 * (s[1:] + s[:-1]) * np.diff(w)))
+    assert m0 == pytest.approx(hs**2 / 16, rel=0.02)  # A_gamma's normalisation is approximate
+    assert w[np.argmax(s)] == pytest.approx(wp, rel=1e-3)
+    assert np.max(s) / np.max(pm) == pytest.approx((1 - 0.287 * math.log(3.3)) * 3.3, rel=1e-3)
+    heave, roll, pitch = deck.jonswap_components(hs, tp, n=32, seed=7)
+    a = np.array([c[0] for c in heave])
+    assert len(heave) == len(roll) == len(pitch) == 32
+    assert 4 * math.sqrt(np.sum(a**2) / 2) == pytest.approx(hs, rel=0.01)
+    assert deck.jonswap_components(hs, tp, n=32, seed=7) == (heave, roll, pitch)
+    assert deck.jonswap_components(hs, tp, n=32, seed=8)[0] != heave
+    with pytest.raises(ValueError, match="JONSWAP"):
+        deck.jonswap_components(hs, 0.0)
+
+
+def test_jonswap_deck_follows_the_sea_surface():
+    """The deck heaves with the sea surface at its centre and its normal is the surface normal
+    (the signs of roll and pitch against the slopes), for waves travelling at 30 deg."""
+    hs, tp, heading = 0.8, 6.0, 30.0
+    heave, roll, pitch = deck.jonswap_components(hs, tp, heading_deg=heading, n=24, seed=3)
+    sp = deck.surface_deg(CENTRE, heave, roll, pitch)
+    a = np.array([c[0] for c in heave])
+    w = 2 * np.pi / np.array([c[1] for c in heave])
+    ph = np.array([c[2] for c in heave])
+    k = w**2 / 9.80665
+    b = math.radians(heading)
+
+    def eta(x, y, t):  # the long-crested sea, independently of the deck model
+        return float(np.sum(a * np.sin(w * t - k * (x * math.cos(b) + y * math.sin(b)) + ph)))
+
+    worst = 0.0
+    for t in np.linspace(0.0, 40.0, 17):
+        c, n, _, _ = (np.asarray(v) for v in deck.surface_pose(jnp.asarray(t), sp))
+        assert c[2] == pytest.approx(eta(0.0, 0.0, t), abs=1e-12)
+        d = 1e-5
+        ex = (eta(d, 0.0, t) - eta(-d, 0.0, t)) / (2 * d)
+        ey = (eta(0.0, d, t) - eta(0.0, -d, t)) / (2 * d)
+        normal = np.array([-ex, -ey, 1.0]) / math.sqrt(1 + ex * ex + ey * ey)
+        tilt = math.acos(normal[2])
+        err = math.acos(min(1.0, float(np.dot(n, normal))))
+        assert err <= 0.05 * tilt + 1e-6  # the small-angle Euler form: second order in the slope
+        worst = max(worst, tilt)
+    assert worst > math.radians(1.0)  # the check saw real slopes
+
+
+def test_jonswap_config_keys():
+    # the default sea, as docs/quadrotor.md quotes it: 0.25 m/s^2 and 1.5 deg RMS
+    heave, roll, pitch = _cfg("deck.motion=jonswap").deck.components()
+    a, w = (np.array([c[i] for c in heave]) for i in (0, 1))
+    w = 2 * np.pi / w
+    tilt = np.radians([c[0] for c in roll + pitch])
+    assert math.sqrt(np.sum((a * w * w) ** 2) / 2) == pytest.approx(0.25, abs=0.01)
+    assert math.degrees(math.sqrt(np.sum(tilt**2) / 2)) == pytest.approx(1.5, abs=0.05)
+    cfg = _cfg("deck.motion=jonswap", "deck.wave_height_m=0.4", "deck.wave_components=16")
+    check_config(cfg, "deck")
+    p, _ = build_from_config(cfg, "deck", "adaptive", record=False)
+    sp = p.plant.ground.surface
+    assert sp.amp.shape == (3, 16)
+    a = np.asarray(sp.amp[0])
+    assert 4 * math.sqrt(np.sum(a**2) / 2) == pytest.approx(0.4, rel=0.02)  # 16 bands: coarse
+    for sets in (
+        ("deck.wave_height_m=0.4",),  # a JONSWAP key with a named motion
+        ("deck.motion=jonswap", "deck.wave_height_m=0"),
+        ("deck.motion=jonswap", "deck.peak_period_s=1"),
+        ("deck.motion=jonswap", "deck.peak_enhancement=0.5"),
+        ("deck.motion=jonswap", "deck.wave_components=2"),
+    ):
+        with pytest.raises((InputError, ValidationError)) as e:
+            _cfg(*sets)
+        assert "deck" in str(e.value) or "wave" in str(e.value) or "peak" in str(e.value)
+
+
+def test_lands_on_a_jonswap_sea():
+    """The default random sea (H_s 0.5 m, T_p 6 s, 24 sinusoids): the adaptive controller with
+    the landing gear lands within the deck criteria."""
+    cfg = _cfg("deck.motion=jonswap", "landing_gear.enabled=true")
+    check_config(cfg, "deck")
+    p, s = build_from_config(cfg, "deck", "adaptive", record=False)
+    o = {k: np.asarray(v) for k, v in outcomes(jax.jit(partial(simulate, settings=s))(
+        p, jax.random.key(0))).items()}  # fmt: skip
+    assert STATUS[int(o["status"])] == "touchdown"
+    crit = success_criteria(o, float(p.thrust_max), "deck")
+    assert all(crit.values()), crit

@@ -276,3 +276,54 @@ def test_clearance_bounds_every_foot_gap_and_the_skipped_wrench_is_the_model(kin
 
     check()
     assert seen["clear"] > 0 and seen["near"] > 0  # both branches were exercised
+
+
+def test_the_skips_leave_the_plant_and_the_touchdown_bookkeeping_unchanged():
+    """With the clearance above its margin, the plant's ``ground_wrench`` gives the full model's
+    gains, force and moment, and the step's gear events give what evaluating the contact model
+    gives: the status, no first contact and the same record (before the first contact)."""
+    from softlanding.quadrotor import closed_loop as cl
+    from softlanding.quadrotor.plant import ground_wrench
+    from softlanding.quadrotor.scenarios import build_case
+
+    p, s = build_case(
+        scenario="landing", controller="adaptive", landing_gear=True,
+        ground_effect_model="sanchez_cuevas",
+    )  # fmt: skip
+    g = p.plant.ground
+    carry = cl.initial_carry(p, jax.random.key(0), s)
+    pose = deck.surface_pose(f(0.0), g.surface)
+    rng = np.random.default_rng(5)
+    seen = 0
+
+    @jax.jit
+    def both(x, tilt, airborne):
+        skip = cl._gear_events(x, f(1.0), f(1e-3), p, carry, tilt, jnp.bool_(True), f(0.0),
+                               jnp.bool_(False), airborne)  # fmt: skip
+        full = cl._gear_contact_events(x, f(1.0), f(1e-3), p, carry, jnp.bool_(True),
+                                       jnp.bool_(False), airborne, False, pose)  # fmt: skip
+        rt = contact.R_t(x[6:9])
+        gain, force, moment = ground_wrench(f(1.0), x, g, rt)
+        gain_f, cs = ground_terms(f(1.0), x, g, rt)
+        return skip, full, (gain, force, moment), (gain_f, cs.force, cs.moment), contact.clearance(
+            x[:3], g.gear, pose)  # fmt: skip
+
+    for _ in range(30):
+        x = np.zeros(12)
+        x[:3] = [rng.normal(), rng.normal(), rng.uniform(0.0, 0.6)]
+        x[3:6] = rng.normal(0.0, 1.0, 3)
+        x[6:9] = rng.uniform(-1.0, 1.0, 3)
+        x[9:] = rng.normal(0.0, 1.0, 3)
+        airborne = jnp.int32(int(rng.integers(0, 2)) * cl.UPSET)
+        skip, full, wr, wr_full, clear = both(jnp.asarray(x), f(0.1), airborne)
+        np.testing.assert_array_equal(wr[0], wr_full[0])
+        if float(clear) > contact.CLEARANCE_MARGIN_M:
+            seen += 1
+            assert int(skip[0]) == int(full[0]) == int(airborne)
+            assert not bool(skip[1]) and not bool(full[1])
+            np.testing.assert_array_equal(skip[2], full[2])
+            assert np.all(np.asarray(wr[1]) == 0.0) and np.all(np.asarray(wr_full[1]) == 0.0)
+            assert np.all(np.asarray(wr[2]) == 0.0) and np.all(np.asarray(wr_full[2]) == 0.0)
+        else:
+            np.testing.assert_allclose(wr[1], wr_full[1], rtol=1e-13, atol=1e-10)
+    assert 5 <= seen < 30  # both sides of the margin were tried

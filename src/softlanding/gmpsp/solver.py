@@ -80,8 +80,9 @@ when ``ared / pred >= acceptance`` (``ared = phi(u) - phi(u + d)``), or when the
 meets every tolerance and costs no more (a step below round-off of ``phi``). On acceptance
 ``Delta`` grows to ``3 |d|`` (ratio > 0.75) or shrinks to ``|d| / 2`` (ratio < 0.25); on
 rejection ``Delta = |d| / 4`` and the next trial costs one rollout (the sensitivities and the
-``A_lambda`` factor are reused). ``max_trials`` rejections in a row end the solve with
-``NO_PROGRESS``.
+``A_lambda`` factor are reused; under ``jax.vmap``, where a ``lax.cond`` becomes a select, they are
+recomputed at the same controls, with the same result). ``max_trials`` rejections in a row end
+the solve with ``NO_PROGRESS``.
 
 Full steps where they work (watchdog, Chamberlain, Powell, Lemarechal & Pedersen 1982,
 Math. Prog. Study 16): the plain G-MPSP step converges on many problems although ``phi``
@@ -699,12 +700,14 @@ def make_solve(problem: Problem, options: Options = Options()) -> Callable[..., 
             c_n, ended = body(c, lin, k)
             return c_n, lin, jnp.where(ended, 0, k + 1), ended
 
-        # One flat loop, one trial per pass. XLA CPU compiles a flat loop as one function
-        # (docs/performance.md); the trials nested in the iteration loop, or a plain-phase loop
-        # followed by a globalised one (even one that runs zero times), made the lunar solve
-        # 8-15 % slower. While the watchdog trusts plain steps every pass is one
+        # One flat loop, one trial per pass: XLA CPU compiles a flat loop as one function
+        # (docs/performance.md), and a trial loop nested in the iteration loop, or a plain-phase
+        # loop followed by a globalised one (even one that runs zero times), made the lunar
+        # solve measurably slower. While the watchdog trusts plain steps every pass is one
         # linearisation and one trial, the plain G-MPSP iteration; a rejected trust-region
-        # trial keeps the linearisation for the next pass (one rollout per trial).
+        # trial keeps the linearisation for the next pass (one rollout per trial). Under
+        # jax.vmap the cond below becomes a select, so a batched pass always linearises: a
+        # rejected trial then costs a linearisation too (the lunar guidance never rejects one).
         lin0 = jax.tree_util.tree_map(
             jnp.zeros_like, jax.eval_shape(linearise, xs0, u0, e0, jnp.bool_(False))
         )

@@ -44,7 +44,7 @@ from softlanding.core.runtime import require_x64
 from softlanding.core.smalllinalg import mv
 from softlanding.quadrotor import deck, ekf, turbulence
 from softlanding.quadrotor.aero import wind_at
-from softlanding.quadrotor.contact import clearance
+from softlanding.quadrotor.contact import CLEARANCE_MARGIN_M, clearance
 from softlanding.quadrotor.controller import (
     ControllerParams,
     ControllerSettings,
@@ -448,7 +448,9 @@ def _gear_events(
     its normal (the last two only meaningful at the first contact)."""
     g = p.plant.ground
     pose = deck.surface_pose(t_new, g.surface)  # once for the contact and what follows
-    far = ~jnp.isfinite(carry.gear[G_T_TD]) & (clearance(x_new[POS], g.gear, pose) > 0.0)
+    far = ~jnp.isfinite(carry.gear[G_T_TD]) & (
+        clearance(x_new[POS], g.gear, pose) > CLEARANCE_MARGIN_M
+    )
 
     def clear():
         status = jnp.where(~finite, NONFINITE, airborne).astype(carry.status.dtype)

@@ -237,6 +237,12 @@ class TurbulenceSection(StrictModel):
     )
 
 
+#: the keys of ``deck.motion = "jonswap"``
+_WAVE_KEYS = (
+    "wave_height_m", "peak_period_s", "peak_enhancement", "wave_heading_deg",
+    "wave_components", "wave_seed",
+)  # fmt: skip
+
 #: one deck motion component ``[amplitude, period s, phase rad]``
 DeckComponent = tuple[
     Annotated[float, Field(ge=0.0)],
@@ -251,10 +257,11 @@ class DeckSection(StrictModel):
     The deck centre sits under the target (``target.position_m`` x, y), at rest at z = 0;
     ``target.position_m[2]`` is the CoG height above it at contact."""
 
-    motion: Literal["sea_state_4", "sea_state_6", "small_vessel", "custom"] = Field(
+    motion: Literal["sea_state_4", "sea_state_6", "small_vessel", "custom", "jonswap"] = Field(
         "sea_state_4",
         description="a named deck motion (quadrotor/deck.py: carrier deck in sea state 4 or 6, "
-        "a small vessel) or 'custom' (the heave, roll and pitch lists)",
+        "a small vessel), 'custom' (the heave, roll and pitch lists) or 'jonswap' (a deck that "
+        "follows a random JONSWAP sea: the wave_* keys)",
     )
     heave: list[DeckComponent] | None = Field(
         None,
@@ -271,6 +278,26 @@ class DeckSection(StrictModel):
         max_length=dk.N_COMPONENTS,
         description="custom: up to 3 [amplitude deg (<= 20), period s, phase rad]",
     )
+    wave_height_m: float = Field(
+        0.5, gt=0.0, le=6.0, description="jonswap: significant wave height H_s, m"
+    )
+    peak_period_s: float = Field(
+        6.0, ge=2.0, le=25.0, description="jonswap: spectral peak period T_p, s"
+    )
+    peak_enhancement: float = Field(
+        dk.JONSWAP_GAMMA,
+        ge=1.0,
+        le=7.0,
+        description="jonswap: peak-enhancement factor gamma (3.3 DNV-RP-C205; 1 = "
+        "Pierson-Moskowitz)",
+    )
+    wave_heading_deg: float = Field(
+        30.0, ge=-360.0, le=360.0, description="jonswap: direction the waves travel to, deg"
+    )
+    wave_components: int = Field(
+        24, ge=4, le=64, description="jonswap: sinusoids (equal frequency bands)"
+    )
+    wave_seed: int = Field(0, ge=0, description="jonswap: seed of the random phases")
     size_m: float = Field(2.0, gt=0.0, le=50.0, description="side of the square deck, m")
     heave_noise_m: float = Field(0.02, ge=0.0, le=1.0)
     heave_rate_noise_mps: float = Field(0.02, ge=0.0, le=1.0)
@@ -300,6 +327,12 @@ class DeckSection(StrictModel):
     @model_validator(mode="after")
     def _custom_lists(self) -> DeckSection:
         given = [n for n in ("heave", "roll", "pitch") if getattr(self, n) is not None]
+        waves = [n for n in _WAVE_KEYS if n in self.model_fields_set]
+        if self.motion != "jonswap" and waves:
+            raise ValueError(
+                f"deck.{waves[0]} is used only with deck.motion = 'jonswap' (got motion = "
+                f"'{self.motion}')"
+            )
         if self.motion != "custom" and given:
             raise ValueError(
                 f"deck.{given[0]} is used only with deck.motion = 'custom' (got motion = "
@@ -316,6 +349,11 @@ class DeckSection(StrictModel):
 
     def components(self) -> tuple[list, list, list]:
         """``(heave, roll, pitch)`` components; heave in m, roll and pitch in deg."""
+        if self.motion == "jonswap":
+            return dk.jonswap_components(
+                self.wave_height_m, self.peak_period_s, self.peak_enhancement,
+                self.wave_heading_deg, self.wave_components, self.wave_seed,
+            )  # fmt: skip
         if self.motion != "custom":
             return dk.DECK_MOTIONS[self.motion]
         return (list(self.heave or []), list(self.roll or []), list(self.pitch or []))

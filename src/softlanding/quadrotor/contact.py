@@ -114,6 +114,11 @@ def points_and_velocities(x_pos, x_vel, eul, eul_rate, body_pts, R=None):
     return x_pos + arm, x_vel + jnp.cross(om, arm), R
 
 
+#: the contact model is skipped only above this clearance [m]: the gap and the bound round
+#: differently, and 1 nm is far above their rounding error and far below a leg's deflection
+CLEARANCE_MARGIN_M = 1e-9
+
+
 def clearance(pos: jax.Array, gp: GearParams, pose: tuple) -> jax.Array:
     """Lower bound [m] on every foot's gap: the CoG's height above the surface plane minus the
     farthest foot's distance from the CoG. Foot ``i`` is at ``pos + R b_i``, so its gap
@@ -136,7 +141,8 @@ def contact_wrench(
     R: jax.Array | None = None,
 ) -> tuple[jax.Array, jax.Array]:
     """The legs' force (3,) N inertial and moment (3,) N m body, as :func:`contact`, skipped
-    (``lax.cond``: zeros) while :func:`clearance` is positive, where they are exactly zero.
+    (``lax.cond``: zeros) while :func:`clearance` exceeds :data:`CLEARANCE_MARGIN_M`, where
+    they are exactly zero.
 
     That is most of a landing: the plant evaluates this in every RK4 stage, and the skip makes
     the gear cost almost nothing until the feet are within reach of the surface (under
@@ -150,7 +156,7 @@ def contact_wrench(
         z = jnp.zeros(3, pos.dtype)
         return z, z
 
-    return jax.lax.cond(clearance(pos, gp, pose) > 0.0, clear, touching)
+    return jax.lax.cond(clearance(pos, gp, pose) > CLEARANCE_MARGIN_M, clear, touching)
 
 
 def contact(

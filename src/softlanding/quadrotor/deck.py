@@ -17,7 +17,25 @@ Deck motions used as defaults and in the tests (:data:`DECK_MOTIONS`; docs/assum
   0.5236 rad/s (periods 18.0, 22.0 and 12.0 s);
 * ``"small_vessel"``: our order-of-magnitude choice for a small boat, faster and steeper than a
   carrier (heave 0.3 m at 5 s plus 0.1 m at 3.1 s, roll 3 deg at 6 s, pitch 2 deg at 4 s); no
-  source, stated as such. The plant's contact model
+  source, stated as such.
+
+A random sea (:func:`jonswap_components`): the JONSWAP spectrum of DNV-RP-C205 (Det Norske
+Veritas, "Environmental conditions and environmental loads", 2010, section 3.5.5)::
+
+    S(w) = A_g S_PM(w) g^exp(-(w - w_p)^2 / (2 s^2 w_p^2)),   A_g = 1 - 0.287 ln g
+    S_PM(w) = 5/16 H_s^2 w_p^4 w^-5 exp(-5/4 (w / w_p)^-4),    w_p = 2 pi / T_p
+
+(``g`` the peak-enhancement factor, 3.3 by default, 1 gives Pierson-Moskowitz; ``s`` = 0.07 for
+``w <= w_p``, 0.09 above), cut into ``n`` equal bands over ``[0.5, 3] w_p``, one sinusoid per band
+at its centre frequency with amplitude ``sqrt(2 S(w_i) dw)`` and a phase drawn uniformly from a
+seeded generator (the random-phase model: the sea's variance ``sum a_i^2 / 2`` is the spectrum's
+``m0 = H_s^2 / 16``). Long-crested waves travel towards ``heading`` (from the x axis, deep water:
+``k_i = w_i^2 / 9.80665``). ASSUMPTION (docs/assumptions.md): the deck follows the sea surface at
+its centre, i.e. a response amplitude operator of 1 in heave and in slope, which is right for a
+small boat or a buoy-like platform and conservative for a ship, whose RAOs fall off above its
+natural periods: heave ``= eta(0, 0, t)``, and with the deck normal ``R_t([roll, pitch, 0]) e3 ~
+(pitch, -roll, 1)`` along the surface normal ``(-eta_x, -eta_y, 1)``: ``pitch = -eta_x``, ``roll =
+eta_y``. The plant's contact model
 (:mod:`softlanding.quadrotor.contact`) and ground effect (:mod:`softlanding.quadrotor.ground`)
 read the surface through :func:`surface_pose` and :func:`height_below`; nothing else knows
 whether it moves.
@@ -77,14 +95,14 @@ def make_surface(
     roll: list[tuple[float, float, float]] | tuple = (),
     pitch: list[tuple[float, float, float]] | tuple = (),
 ) -> SurfaceParams:
-    """Surface from up to :data:`N_COMPONENTS` ``(amplitude, period s, phase rad)`` per motion;
-    heave amplitudes in m, roll and pitch in rad. Missing components are zero."""
-    amp = np.zeros((3, N_COMPONENTS))
-    per = np.ones((3, N_COMPONENTS))
-    pha = np.zeros((3, N_COMPONENTS))
+    """Surface from ``(amplitude, period s, phase rad)`` components per motion; heave amplitudes
+    in m, roll and pitch in rad. The arrays hold ``max(N_COMPONENTS, longest list)`` components
+    per motion (a random sea has more); missing components are zero."""
+    K = max(N_COMPONENTS, len(heave), len(roll), len(pitch))
+    amp = np.zeros((3, K))
+    per = np.ones((3, K))
+    pha = np.zeros((3, K))
     for i, comps in enumerate((heave, roll, pitch)):
-        if len(comps) > N_COMPONENTS:
-            raise ValueError(f"at most {N_COMPONENTS} components per motion")
         for k, (a, T, ph) in enumerate(comps):
             if not T > 0.0:
                 raise ValueError("deck motion periods must be > 0 s")
@@ -121,6 +139,64 @@ def surface_deg(
     """:func:`make_surface` with roll and pitch amplitudes in degrees."""
     rad = lambda cs: [(math.radians(a), T, p) for a, T, p in cs]  # noqa: E731
     return make_surface(centre, heave, rad(roll_deg), rad(pitch_deg))
+
+
+#: JONSWAP peak-enhancement factor, DNV-RP-C205 (2010) section 3.5.5.5 (the North Sea mean)
+JONSWAP_GAMMA = 3.3
+#: the frequency band of the discretised sea, in units of the peak frequency
+JONSWAP_BAND = (0.5, 3.0)
+_G_WAVES = 9.80665  # m/s^2, deep-water dispersion k = w^2 / g
+
+
+def jonswap_spectrum(
+    omega: np.ndarray, hs_m: float, tp_s: float, gamma: float = JONSWAP_GAMMA
+) -> np.ndarray:
+    """One-sided JONSWAP wave spectrum ``S(omega)`` [m^2 s / rad] at ``omega`` [rad/s] > 0 for a
+    significant wave height ``hs_m`` [m] and peak period ``tp_s`` [s] (module docstring)."""
+    w = np.asarray(omega, dtype=float)
+    wp = 2.0 * math.pi / tp_s
+    s_pm = 5.0 / 16.0 * hs_m**2 * wp**4 * w**-5 * np.exp(-1.25 * (w / wp) ** -4)
+    sigma = np.where(w <= wp, 0.07, 0.09)
+    peak = gamma ** np.exp(-0.5 * ((w - wp) / (sigma * wp)) ** 2)
+    return (1.0 - 0.287 * math.log(gamma)) * s_pm * peak
+
+
+def jonswap_components(
+    hs_m: float,
+    tp_s: float,
+    gamma: float = JONSWAP_GAMMA,
+    heading_deg: float = 0.0,
+    n: int = 24,
+    seed: int = 0,
+) -> tuple[list, list, list]:
+    """``(heave, roll, pitch)`` components of a deck on a random JONSWAP sea (module docstring):
+    heave in m, roll and pitch in deg, as :data:`DECK_MOTIONS` (for :func:`surface_deg`).
+
+    ``n`` bands over ``JONSWAP_BAND`` times the peak frequency; phases from
+    ``numpy.random.default_rng(seed)`` (the same seed gives the same sea)."""
+    if not (hs_m >= 0.0 and tp_s > 0.0 and gamma >= 1.0 and n >= 1):
+        raise ValueError("JONSWAP needs hs_m >= 0, tp_s > 0, gamma >= 1 and n >= 1")
+    wp = 2.0 * math.pi / tp_s
+    lo, hi = JONSWAP_BAND[0] * wp, JONSWAP_BAND[1] * wp
+    dw = (hi - lo) / n
+    w = lo + dw * (np.arange(n) + 0.5)
+    a = np.sqrt(2.0 * jonswap_spectrum(w, hs_m, tp_s, gamma) * dw)
+    phase = np.random.default_rng(seed).uniform(0.0, 2.0 * math.pi, n)
+    k = w**2 / _G_WAVES
+    beta = math.radians(heading_deg)
+    period = 2.0 * math.pi / w
+
+    def slope(amp: np.ndarray, shift: float) -> list:
+        # a signed amplitude becomes a positive one with the phase turned by pi
+        ph = phase + shift + np.where(amp < 0.0, math.pi, 0.0)
+        ph = np.mod(ph + math.pi, 2.0 * math.pi) - math.pi
+        return [(math.degrees(abs(x)), T, p) for x, T, p in zip(amp, period, ph, strict=True)]
+
+    heave = [(float(x), float(T), float(p)) for x, T, p in zip(a, period, phase, strict=True)]
+    # eta = sum a sin(w t - k (x cos b + y sin b) + phase): pitch = -eta_x, roll = eta_y at 0
+    pitch = slope(a * k * math.cos(beta), 0.5 * math.pi)
+    roll = slope(a * k * math.sin(beta), -0.5 * math.pi)
+    return heave, roll, pitch
 
 
 def named_surface(name: str, centre: tuple[float, float, float]) -> SurfaceParams:
