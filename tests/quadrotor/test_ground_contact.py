@@ -297,9 +297,9 @@ def test_the_skips_leave_the_plant_and_the_touchdown_bookkeeping_unchanged():
     seen = 0
 
     @jax.jit
-    def both(x, tilt, airborne):
-        skip = cl._gear_events(x, f(1.0), f(1e-3), p, carry, tilt, jnp.bool_(True), f(0.0),
-                               jnp.bool_(False), airborne)  # fmt: skip
+    def both(x, airborne):
+        skip = cl._gear_events(x, f(1.0), f(1e-3), p, carry, jnp.bool_(True), jnp.bool_(False),
+                               airborne)  # fmt: skip
         full = cl._gear_contact_events(x, f(1.0), f(1e-3), p, carry, jnp.bool_(True),
                                        jnp.bool_(False), airborne, False, pose)  # fmt: skip
         rt = contact.R_t(x[6:9])
@@ -315,7 +315,7 @@ def test_the_skips_leave_the_plant_and_the_touchdown_bookkeeping_unchanged():
         x[6:9] = rng.uniform(-1.0, 1.0, 3)
         x[9:] = rng.normal(0.0, 1.0, 3)
         airborne = jnp.int32(int(rng.integers(0, 2)) * cl.UPSET)
-        skip, full, wr, wr_full, clear = both(jnp.asarray(x), f(0.1), airborne)
+        skip, full, wr, wr_full, clear = both(jnp.asarray(x), airborne)
         np.testing.assert_array_equal(wr[0], wr_full[0])
         if float(clear) > contact.CLEARANCE_MARGIN_M:
             seen += 1

@@ -351,7 +351,7 @@ def _step_active(carry: _Carry, noise: jax.Array, p: SimParams, st: SimSettings)
     gear = carry.gear
     if st.gear:
         status, contact, gear, v_down, tilt_rel = _gear_events(
-            x_new, t + dt, dt, p, carry, tilt, finite, herr, crash, airborne, st.deck
+            x_new, t + dt, dt, p, carry, finite, crash, airborne, st.deck
         )
         if st.deck:
             tilt_td = tilt_rel
@@ -432,7 +432,7 @@ def _step_active(carry: _Carry, noise: jax.Array, p: SimParams, st: SimSettings)
 
 
 def _gear_events(
-    x_new, t_new, dt, p: SimParams, carry: _Carry, tilt, finite, herr, crash, airborne,
+    x_new, t_new, dt, p: SimParams, carry: _Carry, finite, crash, airborne,
     on_deck=False,
 ):  # fmt: skip
     """Status and landing-gear record after a step with the contact model (see SimSettings).
