@@ -3,7 +3,8 @@
 Problems: :mod:`softlanding.gmpsp.problems` (pendulum and cart-pole swing-up, unicycle
 parking, Zermelo, orbit raising, two-link arm, Dubins-like turn; sources in its docstring),
 RK4 with one step per interval, energy cost, hard terminal state. G-MPSP starts from the
-naive guess (zero control) with ``Options(max_iterations=50)``; IPOPT (exact Hessian,
+naive guess (zero control) with ``Options(max_iterations=50, hessian="exact")`` and, for
+comparison, with the plain step ``Options(max_iterations=50)``; IPOPT (exact Hessian,
 multiple shooting, tol 1e-10) from the same controls and their rollout, except the unicycle,
 whose zero guess IPOPT does not leave (it starts from the constant control (0.1, 0.1)).
 Compile/build time is reported apart from solve time; solve times are medians of repeated
@@ -36,11 +37,11 @@ from softlanding.gmpsp.problems import PROBLEMS  # noqa: E402
 
 IPOPT_GUESS = {"unicycle": (0.1, 0.1)}
 REPEATS = 5
+EXACT = Options(max_iterations=50, hessian="exact")
+PLAIN = Options(max_iterations=50)
 
 
-def bench_one(name: str) -> dict:
-    spec = PROBLEMS[name]
-    opts = Options(max_iterations=50)
+def _time_gmpsp(spec, opts: Options) -> dict:
     t0 = time.perf_counter()
     res = spec.solve(opts)
     first = time.perf_counter() - t0
@@ -49,7 +50,7 @@ def bench_one(name: str) -> dict:
         t0 = time.perf_counter()
         res = spec.solve(opts)
         times.append(time.perf_counter() - t0)
-    g = {
+    return {
         "status": res.status_name,
         "iterations": int(res.iterations),
         "cost": float(res.cost),
@@ -57,12 +58,18 @@ def bench_one(name: str) -> dict:
         "solve": statistics.median(times),
         "compile": max(first - statistics.median(times), 0.0),
     }
+
+
+def bench_one(name: str) -> dict:
+    spec = PROBLEMS[name]
+    g = _time_gmpsp(spec, EXACT)
+    plain = _time_gmpsp(spec, PLAIN)
     try:
         from softlanding.baselines.casadi_ocp import IpoptOCP
 
         ip = IpoptOCP(spec)
     except ImportError:
-        return {"name": name, "g": g, "ip": None}
+        return {"name": name, "g": g, "plain": plain, "ip": None}
     guess = IPOPT_GUESS.get(name)
     u0 = None if guess is None else np.tile(guess, (spec.steps, 1))
     r = ip.solve(u_guess=u0)
@@ -70,6 +77,7 @@ def bench_one(name: str) -> dict:
     return {
         "name": name,
         "g": g,
+        "plain": plain,
         "ip": {
             "status": r.status,
             "iterations": r.iterations,
@@ -87,8 +95,11 @@ def main() -> None:
     for name in PROBLEMS:
         row = bench_one(name)
         rows.append(row)
-        g, ip = row["g"], row["ip"]
-        msg = f"{name}: G-MPSP {g['status']} {g['iterations']} it {g['solve'] * 1e3:.1f} ms"
+        g, pl, ip = row["g"], row["plain"], row["ip"]
+        msg = (
+            f"{name}: G-MPSP exact {g['status']} {g['iterations']} it {g['solve'] * 1e3:.1f} ms"
+            f", plain {pl['status']} {pl['iterations']} it"
+        )
         if ip:
             msg += f", IPOPT {ip['status']} {ip['iterations']} it {ip['solve'] * 1e3:.1f} ms"
         print(msg, flush=True)
@@ -99,23 +110,29 @@ def main() -> None:
         f"1-min load average at start {load:.1f} (shared machine: timings are noisy).",
         "",
         "Problems of `softlanding.gmpsp.problems` (sources there), RK4 with one step per "
-        "interval, energy cost, hard terminal state (tolerance 1e-8). G-MPSP: "
-        "`Options(max_iterations=50)` from the zero-control guess, median of "
-        f"{REPEATS} jitted solves after compilation. IPOPT (exact Hessian, tol 1e-10, "
+        "interval, energy cost, hard terminal state (tolerance 1e-8). G-MPSP from the "
+        "zero-control guess, median of "
+        f"{REPEATS} jitted solves after compilation: *exact* is "
+        '`Options(max_iterations=50, hessian="exact")` (second-order trust-region SQP, the '
+        "robust solver of issue 12), *plain* the report's step "
+        "(`Options(max_iterations=50)`, cost Hessian only, the default; globalised). "
+        "IPOPT (exact Hessian, tol 1e-10, "
         "multiple shooting): from the same controls and their rollout, except where the "
         "guess column says otherwise; median of 3 solves after building the NLP. "
-        "*cost diff* is (G-MPSP - IPOPT) / IPOPT.",
+        "*cost diff* is (G-MPSP exact - IPOPT) / IPOPT.",
         "",
-        "| problem | N | G-MPSP status | it | solve [ms] | compile [s] | cost | IPOPT status "
+        "| problem | N | exact: status | it | solve [ms] | compile [s] | cost "
+        "| plain: status | it | solve [ms] | IPOPT status "
         "| it | solve [ms] | build [s] | cost | IPOPT guess | cost diff |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for row in rows:
-        g, ip = row["g"], row["ip"]
+        g, pl, ip = row["g"], row["plain"], row["ip"]
         spec = PROBLEMS[row["name"]]
         left = (
             f"| {row['name']} | {spec.steps} | {g['status']} | {g['iterations']} | "
-            f"{g['solve'] * 1e3:.1f} | {g['compile']:.1f} | {g['cost']:.9g} |"
+            f"{g['solve'] * 1e3:.1f} | {g['compile']:.1f} | {g['cost']:.9g} | "
+            f"{pl['status']} | {pl['iterations']} | {pl['solve'] * 1e3:.1f} |"
         )
         if ip:
             diff = (g["cost"] - ip["cost"]) / ip["cost"] if ip["cost"] else float("nan")
@@ -128,9 +145,10 @@ def main() -> None:
         lines.append(left)
     lines += [
         "",
-        "Only `converged` rows are solutions; the others report the last iterate (not a "
+        "Only `converged` entries are solutions; the others report the last iterate (not a "
         "solution). Target (issue 12): every problem converged within 50 iterations to "
-        "IPOPT's cost within 1e-6 relative.",
+        "IPOPT's cost within 1e-6 relative (the *exact* columns; checked by "
+        "`tests/gmpsp/test_classic_problems.py`).",
     ]
     path = update_section("gmpsp_suite", "\n".join(lines))
     print(f"wrote {path}")

@@ -3,18 +3,22 @@ IPOPT on the same discrete problem (same RK4 transcription, CasADi multiple shoo
 
 from __future__ import annotations
 
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from softlanding.gmpsp import Options, Status
+from softlanding.gmpsp import Options, Status, sensitivities
 from softlanding.gmpsp.problems import PROBLEMS
 
-# problems G-MPSP solves from the naive guess within 50 iterations, with IPOPT's initial
-# control (None: the same naive guess; the unicycle's zero guess is a stationary point of
-# the terminal error that IPOPT does not leave, so IPOPT starts from a small constant control)
-SOLVED = {"pendulum": None, "zermelo": None, "orbit": None, "unicycle": (0.1, 0.1)}
-# not yet within 50 iterations (docs/benchmarks.md, gmpsp_suite section)
+# IPOPT's initial control per problem (None: the same naive guess; the unicycle's zero guess
+# is a stationary point of the terminal error that IPOPT does not leave, so IPOPT starts from
+# a small constant control)
+IPOPT_GUESS = {name: None for name in PROBLEMS} | {"unicycle": (0.1, 0.1)}
+# problems the plain (cost-Hessian, "gauss") G-MPSP step solves within 50 iterations
+SOLVED = {name: IPOPT_GUESS[name] for name in ("pendulum", "zermelo", "orbit", "unicycle")}
+# not within 50 iterations with the plain step; the exact Hessian solves them
 NOT_YET = ("cartpole", "arm", "dubins")
+EXACT = Options(max_iterations=50, hessian="exact")
 
 
 def _ipopt_cost(name: str, guess) -> float:
@@ -56,11 +60,41 @@ def test_the_unicycle_at_rest_is_perturbed_not_singular():
     assert np.max(np.abs(np.asarray(res.u))) > 0.0
 
 
-@pytest.mark.parametrize("name", NOT_YET)
-@pytest.mark.xfail(strict=True, reason="not converged within 50 iterations from the naive guess")
-def test_hard_problems_within_fifty_iterations(name):
-    res = PROBLEMS[name].solve(Options(max_iterations=50))
+@pytest.fixture(scope="module")
+def exact_results():
+    return {name: spec.solve(EXACT) for name, spec in PROBLEMS.items()}
+
+
+@pytest.mark.parametrize("name", sorted(PROBLEMS))
+def test_the_exact_hessian_solves_every_problem_to_the_ipopt_cost(name, exact_results):
+    """Issue 12's target: every problem of the suite from its naive guess in at most 50
+    iterations, to IPOPT's cost on the same discretisation within 1e-6 relative."""
+    spec, res = PROBLEMS[name], exact_results[name]
     assert res.converged, res.status_name
+    assert 1 <= int(res.iterations) <= 50
+    assert np.all(np.abs(np.asarray(res.error)) <= spec.tol)
+    ref = _ipopt_cost(name, IPOPT_GUESS[name])
+    assert abs(float(res.cost) - ref) <= 1e-6 * abs(ref), (float(res.cost), ref)
+
+
+@pytest.mark.parametrize("name", NOT_YET)
+def test_the_exact_solution_is_a_kkt_point(name, exact_results):
+    """Independent of IPOPT: at the returned controls the cost gradient lies in the span of
+    the terminal constraint's gradients (R u_k + Bs_k^T lambda = 0 for one lambda), and the
+    history's cost is the reported one."""
+    spec, res = PROBLEMS[name], exact_results[name]
+    t = spec.grid()
+    Bs = np.asarray(sensitivities(spec.problem, t, res.x, res.u, jnp.asarray(spec.params)))
+    dt = np.diff(t)
+    R = np.asarray(spec.R)
+    # gradient of J / 2 and of the output in the plain control coordinates
+    g = (R[None, :] * np.asarray(res.u) * dt[:, None]).ravel()
+    C = (Bs * dt[:, None, None]).transpose(1, 0, 2).reshape(len(spec.y_target), -1)
+    lam, *_ = np.linalg.lstsq(C.T, -g, rcond=None)
+    residual = np.linalg.norm(g + C.T @ lam) / np.linalg.norm(g)
+    assert residual < 1e-6, residual
+    it = int(res.iterations)
+    assert float(res.history_cost[it]) == pytest.approx(float(res.cost), rel=1e-12)
 
 
 @pytest.mark.parametrize("name", NOT_YET)

@@ -547,6 +547,7 @@ def make_free_time_solve(
 
     def fn(t0, t_low, t_high, x0, y_target, weight, params, tol, cos_pointing, u_hover):
         args = (t0, x0, y_target, weight, params, tol, cos_pointing, u_hover)
+
         def batch(grid):
             # sequential inside the jitted search: under vmap on CPU every lane pays for the
             # slowest lane's dual iterations (measured 6x slower per solve, docs/benchmarks.md)

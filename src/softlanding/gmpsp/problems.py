@@ -133,8 +133,10 @@ class ClassicProblem:
         return np.tile(np.asarray(self.guess, dtype=float), (self.steps, 1))
 
     def solve(self, options: Options | None = None, u_guess: Any = None) -> Result:
-        """Solve with G-MPSP from the naive guess (or ``u_guess``)."""
-        opts = options if options is not None else Options(max_iterations=50)
+        """Solve with G-MPSP from the naive guess (or ``u_guess``); by default with the
+        exact Hessian and at most 50 iterations (``Options(max_iterations=50,
+        hessian="exact")``), which solves every problem of the suite."""
+        opts = options if options is not None else Options(max_iterations=50, hessian="exact")
         return solve(
             self.problem,
             self.grid(),

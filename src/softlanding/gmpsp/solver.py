@@ -95,6 +95,52 @@ after a poorly predicted step the next one may be truncated, and a truncated ste
 the trust-region test (one that fails also ends the phase). The lunar problem converges with
 two plain steps, as before.
 
+Second order: the exact-Hessian step (``Options(hessian="exact")``)
+-----------------------------------------------------------------
+The plain step above is SQP with the cost Hessian ``M = blockdiag(R_k dt_k)`` alone. Write
+the reduced (single-shooting) problem as ``min f(u) = J(u) / 2`` s.t. ``c(u) = h(x_N(u)) -
+y* = 0`` with Lagrangian ``L = f + lambda^T c``; its Hessian is ``M + H_c``, ``H_c =
+sum_j lambda_j d^2 c_j / du^2``. Where the optimum balances large multipliers against a
+strongly curved constraint (swing-ups, manipulators, U-turns) ``H_c`` is of the size of
+``M`` or larger and the plain step converges slowly or not at all. With
+``hessian="exact"``:
+
+* ``lambda`` is the least-squares multiplier at ``u``, ``argmin |grad f + C^T lambda|_{M^-1}
+  = -A_lambda^-1 b_lambda`` (the same factor as the plain step), and ``H_c`` the exact Hessian
+  of ``u -> lambda^T h(x_N(u))`` by ``jax.hessian`` through the rollout (dense, ``N m``
+  square).
+* In coordinates ``v = L^T d`` (``M = L L^T``, so the trust region ``|v| <= Delta`` is the same
+  ``R dt`` metric) the model is ``q(v) = g^T v + 1/2 v^T B v`` with ``g = L^T u`` (the gradient
+  of ``f``), ``B = I + L^-1 H_c L^-T``, and the linearised constraint ``e + C_v v`` with
+  ``C_v = C L^-T``. The step is composite as above: the normal part ``v_n`` (the plain mode's
+  ``n``), truncated to ``g_n v_n`` with ``g_n = min(1, 0.8 Delta / |v_n|)``, plus a tangential
+  part ``Z w`` in the null space of ``C_v`` (``Z`` orthonormal, from a complete QR
+  factorisation of ``C_v^T``). ``w`` solves the trust-region subproblem ``min a^T w + 1/2 w^T
+  (Z^T B Z) w``, ``|w| <= sqrt(Delta^2 - |g_n v_n|^2)``, ``a = Z^T (g + g_n B v_n)``, exactly:
+  in the eigenbasis of the reduced Hessian, with the Moré-Sorensen shift where it is
+  indefinite (negative curvature along the constraint) or the Newton step does not fit (Moré
+  & Sorensen 1983; Nocedal & Wright 2006 §4.3).
+* The predicted reduction is ``pred = -q(v) + mu (|S e| - |S (e + C d)|)`` (the model now holds
+  the curvature term ``1/2 d^T H_c d``); ``mu``, ``ared``, the ratio test and the radius update
+  are those of the plain mode.
+* Second-order correction (Maratos effect): the penalty sees the error's curvature along a
+  tangential step that the linearisation does not, so good steps score a low ratio. When a
+  trial's ratio is below 0.75, up to ``second_order_corrections`` (3) normal steps ``d <- d -
+  M^-1 C^T A_lambda^-1 (e(u + d) - (e + C d))`` on the same factor (one rollout each) take the
+  error's curvature out of the trial point, and the corrected trial is kept where its ratio is
+  higher (Nocedal & Wright 2006 §15.6 and §18.3; Fletcher 1982, Math. Prog. Study 17).
+* Every step passes the trust-region test (no watchdog phase); the first radius is the larger
+  of ``|u_0|_M`` and the norm of a unit control ``sqrt(sum_k mean(diag R_k) dt_k)``. A *whole*
+  step for the convergence test is the untruncated normal step plus the interior Newton
+  tangential step (reduced Hessian positive definite), uncorrected. Near a solution that
+  satisfies the second-order sufficient conditions these are SQP steps with the exact
+  Hessian, hence locally quadratic.
+* Cost per iteration: ``N m`` forward-over-reverse passes through the rollout for ``H_c``, a
+  QR factorisation and a symmetric eigendecomposition of order ``N m``, i.e. ``O((N m)^3)``:
+  milliseconds for ``N m`` of a few hundred. The plain mode stays the default (the lunar
+  problem converges in two plain steps, at a fraction of the cost); under ``jax.vmap`` the
+  correction's ``lax.cond`` becomes a select, so every batched trial pays for it.
+
 Rank-deficient sensitivities
 ----------------------------
 ``A_lambda`` is Jacobi-scaled to unit diagonal and Cholesky-factored. Where its estimated
@@ -167,6 +213,10 @@ def _is_int(v: Any) -> bool:
         return not isinstance(v, bool) and float(v) == int(v)
     except (TypeError, ValueError, OverflowError):
         return False
+
+
+HESSIANS = ("gauss", "exact")
+"""Values of :attr:`Options.hessian`."""
 
 
 class Status(IntEnum):
@@ -256,7 +306,18 @@ class Options:
     watchdog : int
         Plain G-MPSP steps taken without a merit decrease before the solver goes back to the
         best iterate and continues with trust-region steps (Chamberlain et al. 1982); 0 makes
-        every step pass the trust-region test.
+        every step pass the trust-region test. Not used with ``hessian="exact"`` (every step
+        is tested there).
+    hessian : str
+        ``"gauss"`` (default): the G-MPSP step of the report, whose Hessian is the cost's
+        alone (fast, converges in a few steps on mildly nonlinear problems such as the lunar
+        descent). ``"exact"``: the Hessian of the Lagrangian by autodiff (second order), a
+        trust-region SQP step in the null space of the terminal constraint with second-order
+        corrections (module docstring); for strongly nonlinear problems (swing-ups,
+        manipulators, turns). Dense in the ``N m`` controls: ``O((N m)^3)`` per iteration.
+    second_order_corrections : int
+        Most second-order correction rollouts per trial step with ``hessian="exact"`` (0
+        disables them).
     """
 
     max_iterations: int = 20
@@ -270,6 +331,8 @@ class Options:
     max_trials: int = 30
     acceptance: float = 1e-4
     watchdog: int = 10
+    hessian: str = "gauss"
+    second_order_corrections: int = 3
 
     def __post_init__(self) -> None:
         if not _is_int(self.max_iterations) or int(self.max_iterations) < 1:
@@ -296,6 +359,18 @@ class Options:
             raise ValueError(f"watchdog must be an integer >= 0 (got {self.watchdog!r})")
         if not 0.0 < float(self.acceptance) < 0.5:
             raise ValueError(f"acceptance must be in (0, 0.5) (got {self.acceptance})")
+        if self.hessian not in HESSIANS:
+            raise ValueError(f"hessian must be one of {', '.join(HESSIANS)} (got {self.hessian!r})")
+        if self.hessian == "exact" and float(self.relaxation) != 1.0:
+            raise ValueError(
+                f"relaxation must be 1 with hessian='exact' (got {self.relaxation}): the trust "
+                "region sizes the step"
+            )
+        soc = self.second_order_corrections
+        if not _is_int(soc) or not 0 <= int(soc) <= 20:
+            raise ValueError(
+                f"second_order_corrections must be an integer in [0, 20] (got {soc!r})"
+            )
 
 
 class Result(NamedTuple):
@@ -463,6 +538,44 @@ def _hnorm2(v: jax.Array, R: jax.Array, dt: jax.Array) -> jax.Array:
     return _cost(v, R, dt)
 
 
+def _trust_region_subproblem(
+    lam: jax.Array, a: jax.Array, radius: jax.Array
+) -> tuple[jax.Array, jax.Array]:
+    """Minimise ``a^T w + 1/2 sum_i lam_i w_i^2`` subject to ``|w| <= radius``.
+
+    ``lam`` are the eigenvalues of the (reduced) model Hessian in ascending order, ``a`` the
+    gradient in its eigenvector coordinates (Moré & Sorensen 1983 in the eigenbasis, Nocedal &
+    Wright 2006 §4.3): the Newton step where the Hessian is positive definite and the step fits,
+    else ``w(s) = -a / (lam + s)`` with the shift ``s > max(0, -lam_0)`` that puts it on the
+    boundary (found by bisection, ``|w(s)|`` decreases in ``s``), else (the hard case, ``a``
+    without a component along the lowest eigenvector) the shifted step plus that eigenvector
+    up to the boundary. Returns ``(w, newton)``, ``newton`` true for the interior Newton step.
+    """
+    big = jnp.max(jnp.abs(lam))
+    tiny = 1e-12 * jnp.maximum(1.0, big)
+    radius = jnp.minimum(radius, 1e150)
+    w_newton = -a / jnp.where(lam > 0.0, lam, 1.0)
+    newton = (lam[0] > 0.0) & (jnp.linalg.norm(w_newton) <= radius)
+    lo = jnp.maximum(0.0, -lam[0]) + tiny
+    w_lo = -a / (lam + lo)
+    n_lo = jnp.linalg.norm(w_lo)
+    hard = n_lo <= radius
+    tau = jnp.sqrt(jnp.maximum(radius**2 - n_lo**2, 0.0))
+    w_hard = w_lo.at[0].add(jnp.where(a[0] > 0.0, -tau, tau))
+    # |w(hi)| <= |a| / (lam_0 + hi) <= radius
+    hi = lo + jnp.linalg.norm(a) / radius + big + tiny
+
+    def bisect(_, bracket):
+        b_lo, b_hi = bracket
+        mid = 0.5 * (b_lo + b_hi)
+        outside = jnp.linalg.norm(a / (lam + mid)) > radius
+        return jnp.where(outside, mid, b_lo), jnp.where(outside, b_hi, mid)
+
+    _, hi = jax.lax.fori_loop(0, 100, bisect, (lo, hi))
+    w = jnp.where(newton, w_newton, jnp.where(hard, w_hard, -a / (lam + hi)))
+    return w, newton
+
+
 def make_solve(problem: Problem, options: Options = Options()) -> Callable[..., Result]:
     """Build the pure (not yet jitted) G-MPSP solve for ``problem``.
 
@@ -478,6 +591,8 @@ def make_solve(problem: Problem, options: Options = Options()) -> Callable[..., 
     in other traced code.
     """
     K = int(options.max_iterations)
+    exact = options.hessian == "exact"
+    n_soc = int(options.second_order_corrections)
     trials = int(options.max_trials)
     eta = float(options.acceptance)
     relax = float(options.relaxation)
@@ -502,6 +617,31 @@ def make_solve(problem: Problem, options: Options = Options()) -> Callable[..., 
         z = np.random.default_rng(20150101).standard_normal(u0.shape)
         z = jnp.asarray(z / np.sqrt(np.mean(z**2)))
         pattern = options.perturbation * z / jnp.sqrt(Rdiag)
+        N, m = u0.shape
+        nm = N * m
+        if exact:
+            if nm <= p:
+                raise ValueError(
+                    f"hessian='exact' needs more controls than terminal outputs "
+                    f"(N m = {nm}, p = {p})"
+                )
+            # trust-region metric M = blockdiag(R_k dt_k) = L L^T, coordinates v = L^T d
+            if R.ndim == 2:
+                Lk = jnp.sqrt(R * dt[:, None])  # (N, m)
+                Linv = None
+            else:
+                Lk = jnp.linalg.cholesky(R * dt[:, None, None])  # (N, m, m), lower
+                Linv = jnp.linalg.inv(Lk)
+        else:
+            Lk = Linv = None
+
+        def to_v(d):
+            """``L^T d`` (N, m)."""
+            return Lk * d if Linv is None else jnp.einsum("kai,ka->ki", Lk, d)
+
+        def to_d(v):
+            """``L^-T v`` (N, m)."""
+            return v / Lk if Linv is None else jnp.einsum("kia,ki->ka", Linv, v)
 
         def evaluate(u):
             xs = rollout(problem, t, x0, u, params, options.unroll)
@@ -544,7 +684,42 @@ def make_solve(problem: Problem, options: Options = Options()) -> Callable[..., 
             lam_n = dinv * _cholesky_solve(L_use, dinv * e)
             full = relax * (u_gmpsp - u)  # the plain (relaxed) G-MPSP step
             normal = -relax * jnp.einsum("kip,p->ki", RiBt, lam_n)
-            return Bs, lam, u_gmpsp, full, normal, deficient
+            factor = (RiBt, dinv, L_use, lam - lam_n)
+            return Bs, lam, u_gmpsp, full, normal, deficient, factor
+
+        def min_norm_step(factor, r):
+            """Least ``<d, d>`` with ``C d = -r`` (the normal step for an error ``r``)."""
+            RiBt, dinv, L_use, _ = factor
+            return -jnp.einsum("kip,p->ki", RiBt, dinv * _cholesky_solve(L_use, dinv * r))
+
+        def exact_terms(u, Bs, normal, factor):
+            """Second-order model of the exact-Hessian step (module docstring): eigenbasis
+            ``E`` of the reduced Hessian, its eigenvalues and the model's coefficients."""
+            lam_ls = factor[3]  # least-squares multiplier at u
+
+            def curvature(uf):
+                xs_ = rollout(problem, t, x0, uf.reshape(N, m), params, options.unroll)
+                return jnp.dot(lam_ls, problem.output(xs_[-1], params))
+
+            Hc = jax.hessian(curvature)(u.reshape(nm))  # (nm, nm)
+            Bsd = Bs * dt[:, None, None]
+            if Linv is None:
+                li = (1.0 / Lk).reshape(nm)
+                Bh = jnp.eye(nm) + Hc * li[:, None] * li[None, :]
+                Ch = (Bsd / Lk[:, None, :]).transpose(1, 0, 2).reshape(p, nm)
+            else:
+                H4 = Hc.reshape(N, m, N, m)
+                Bh = jnp.eye(nm) + jnp.einsum("kia,kalb,ljb->kilj", Linv, H4, Linv).reshape(nm, nm)
+                Ch = jnp.einsum("kpa,kja->pkj", Bsd, Linv).reshape(p, nm)
+            Bh = 0.5 * (Bh + Bh.T)
+            Q, _ = jnp.linalg.qr(Ch.T, mode="complete")
+            Z = Q[:, p:]  # orthonormal basis of the null space of the linearised constraint
+            lam_r, Qr = jnp.linalg.eigh(Z.T @ Bh @ Z)
+            E = Z @ Qr
+            vn = to_v(normal).reshape(nm)
+            g = to_v(u).reshape(nm)  # gradient of J / 2 in the v coordinates
+            Bvn = Bh @ vn
+            return (E, lam_r, E.T @ g, E.T @ Bvn, g @ vn, vn @ Bvn, vn)
 
         def trial(u, e, Bs, u_gmpsp, full, normal, delta, mu, perturb, trusting):
             """One trust-region trial from ``u`` (or the perturbation, when ``perturb``)."""
@@ -592,6 +767,84 @@ def make_solve(problem: Problem, options: Options = Options()) -> Callable[..., 
             merit_n = c1 + mu_n * jnp.linalg.norm(scale * e_t)
             return (u_t, xs_t, y_t, e_t, accept, converged, delta_n, mu_n, merit_n, pred)
 
+        def trial_exact(u, e, Bs, normal, factor, ex, delta, mu, perturb):
+            """One trust-region trial of the exact-Hessian step (module docstring), with
+            second-order corrections; the same returns as :func:`trial`."""
+            E, lam_r, a0, a1, s_gn, s_nn, vn = ex
+            nn = jnp.sqrt(_hnorm2(normal, R, dt))
+            gn = jnp.where(nn <= 0.8 * delta, 1.0, 0.8 * delta / jnp.where(nn > 0, nn, 1.0))
+            rem = jnp.sqrt(jnp.maximum(delta**2 - (gn * nn) ** 2, 0.0))
+            a = a0 + gn * a1
+            w, newton = _trust_region_subproblem(lam_r, a, rem)
+            # model of J / 2 + lambda^T e along v = gn vn + E w (E^T B E = diag(lam_r))
+            q = gn * s_gn + a @ w + 0.5 * gn**2 * s_nn + 0.5 * jnp.sum(lam_r * w**2)
+            step_d = to_d((gn * vn + E @ w).reshape(N, m))
+            amp = 1.0 + jnp.max(jnp.abs(u))
+            u_t = jnp.where(perturb, u + amp * pattern, u + step_d)
+            step = u_t - u
+            xs_t, y_t, e_t = evaluate(u_t)
+            c0 = 0.5 * _cost(u, R, dt)
+            nse = jnp.linalg.norm(scale * e)
+            e_lin = e + apply_C(Bs, step)
+            vred = nse - jnp.linalg.norm(scale * e_lin)
+            mu_n = jnp.where(vred > 0.0, jnp.maximum(mu, q / (0.9 * vred)), mu)
+            mu_n = jnp.where(perturb | ~jnp.isfinite(mu_n), mu, mu_n)
+            pred = -q + mu_n * vred
+
+            def ratio_of(u_, e_):
+                ared = (c0 + mu_n * nse) - (
+                    0.5 * _cost(u_, R, dt) + mu_n * jnp.linalg.norm(scale * e_)
+                )
+                return jnp.where(pred > 0.0, ared / jnp.where(pred > 0.0, pred, 1.0), -1.0)
+
+            ratio = ratio_of(u_t, e_t)
+            # second-order correction (Nocedal & Wright §15.6): take the error's curvature
+            # out of the trial point with normal steps on the same factor, one rollout each
+            need = ~perturb & (ratio < 0.75) & (pred > 0.0) & (n_soc > 0)
+
+            def correct(state):
+                def once(_, st):
+                    u_s, _xs, _y, e_s = st
+                    u_s = u_s + min_norm_step(factor, e_s - e_lin)
+                    return (u_s, *evaluate(u_s))
+
+                return jax.lax.fori_loop(0, n_soc, once, state)
+
+            state = (u_t, xs_t, y_t, e_t)
+            u_s, xs_s, y_s, e_s = jax.lax.cond(need, correct, lambda st: st, state)
+            ratio_s = ratio_of(u_s, e_s)
+            use = need & jnp.all(jnp.isfinite(xs_s)) & jnp.all(jnp.isfinite(u_s))
+            use = use & (ratio_s > ratio)
+            u_t = jnp.where(use, u_s, u_t)
+            xs_t = jnp.where(use, xs_s, xs_t)
+            y_t = jnp.where(use, y_s, y_t)
+            e_t = jnp.where(use, e_s, e_t)
+            ratio = jnp.where(use, ratio_s, ratio)
+            step = u_t - u
+            whole = (gn == 1.0) & newton & ~use
+            finite = jnp.all(jnp.isfinite(xs_t)) & jnp.all(jnp.isfinite(u_t))
+            c1 = 0.5 * _cost(u_t, R, dt)
+            dj = c1 - c0
+            du = jnp.max(jnp.abs(step))
+            small = du <= options.control_rtol * jnp.max(jnp.abs(u_t)) + options.control_atol
+            within = jnp.all(jnp.abs(e_t) <= tol)
+            noise = within & ((dj <= 0.0) | small)
+            tested = ((pred > 0.0) & (ratio >= eta)) | noise
+            accept = finite & (perturb | tested)
+            dnorm = jnp.sqrt(_hnorm2(step, R, dt))
+            delta_n = jnp.where(
+                accept,
+                jnp.where(
+                    (ratio > 0.75) | noise | perturb,
+                    jnp.maximum(delta, 3.0 * dnorm),
+                    jnp.where(ratio < 0.25, 0.5 * dnorm, delta),
+                ),
+                0.25 * jnp.where(finite, dnorm, jnp.minimum(delta, dnorm)),
+            )
+            converged = accept & ~perturb & whole & small & within
+            merit_n = c1 + mu_n * jnp.linalg.norm(scale * e_t)
+            return (u_t, xs_t, y_t, e_t, accept, converged, delta_n, mu_n, merit_n, pred)
+
         xs0, y0, e0 = evaluate(u0)
         hist_e = jnp.full((K + 1, p), jnp.nan).at[0].set(e0)
         hist_c = jnp.full((K + 1,), jnp.nan).at[0].set(_cost(u0, R, dt))
@@ -600,12 +853,19 @@ def make_solve(problem: Problem, options: Options = Options()) -> Callable[..., 
             jnp.where(cap <= 0, Status.MAX_ITERATIONS, Status.RUNNING),
             Status.NONFINITE,
         ).astype(jnp.int32)
-        watch = int(options.watchdog)
+        watch = 0 if exact else int(options.watchdog)
+        # first trust radius: inf (plain G-MPSP steps); with the exact Hessian the larger of
+        # the guess's norm and the norm of a unit control, sqrt(sum_k mean(diag R_k) dt_k)
+        delta0 = (
+            jnp.maximum(jnp.sqrt(_cost(u0, R, dt)), jnp.sqrt(jnp.sum(jnp.mean(Rdiag, 1) * dt)))
+            if exact
+            else jnp.float64(jnp.inf)
+        )
         # watchdog checkpoint: best iterate (u, xs, y, e), its half cost and scaled error
         best0 = (u0, xs0, y0, e0, 0.5 * _cost(u0, R, dt), jnp.linalg.norm(scale * e0))
         carry0 = (
             jnp.int32(0), u0, xs0, y0, e0, jnp.zeros(p), status0, hist_e, hist_c,
-            jnp.float64(jnp.inf), jnp.float64(0.0), jnp.bool_(False),
+            delta0, jnp.float64(0.0), jnp.bool_(False),
             jnp.bool_(watch > 0), jnp.int32(0), best0,
         )  # fmt: skip
 
@@ -614,11 +874,18 @@ def make_solve(problem: Problem, options: Options = Options()) -> Callable[..., 
 
         def linearise(xs, u, e, perturbed):
             """The G-MPSP step at ``u`` and what it means for the iteration."""
-            Bs, lam, u_gmpsp, full, normal, deficient = linear_steps(xs, u, e)
+            Bs, lam, u_gmpsp, full, normal, deficient, factor = linear_steps(xs, u, e)
             singular = deficient & perturbed
             perturb = deficient & ~perturbed
-            finite_upd = perturb | (jnp.all(jnp.isfinite(full)) & jnp.all(jnp.isfinite(lam)))
-            return (Bs, lam, u_gmpsp, full, normal, singular, perturb, finite_upd)
+            finite_upd = jnp.all(jnp.isfinite(full)) & jnp.all(jnp.isfinite(lam))
+            ex = ()
+            if exact:
+                ex = exact_terms(u, Bs, normal, factor)
+                finite_upd &= jnp.all(jnp.array([jnp.all(jnp.isfinite(a)) for a in ex]))
+            else:
+                factor = ()
+            finite_upd = perturb | finite_upd
+            return (Bs, lam, u_gmpsp, full, normal, singular, perturb, finite_upd, factor, ex)
 
         def body(c, lin, k):
             """One trial of iteration ``it`` (the ``k``-th from the same linearisation).
@@ -629,11 +896,14 @@ def make_solve(problem: Problem, options: Options = Options()) -> Callable[..., 
             passes if finite, a truncated one must pass the test, and a failed one sends the
             solve back to the watchdog checkpoint."""
             it, u, xs, y, e, lam_old, _, he, hc, delta, mu, perturbed, trusting, wd, best = c
-            Bs, lam, u_gmpsp, full, normal, singular, perturb, finite_upd = lin
+            Bs, lam, u_gmpsp, full, normal, singular, perturb, finite_upd, factor, ex = lin
             first = k == 0
-            res = trial(
-                u, e, Bs, u_gmpsp, full, normal, delta, mu, first & perturb, first & trusting
-            )
+            if exact:
+                res = trial_exact(u, e, Bs, normal, factor, ex, delta, mu, first & perturb)
+            else:
+                res = trial(
+                    u, e, Bs, u_gmpsp, full, normal, delta, mu, first & perturb, first & trusting
+                )
             u_n, xs_n, y_n, e_n, accept, converged, delta_n, mu_n, merit_n, pred = res
             retry = (~accept) & (k + 1 < trials) & ~singular & finite_upd & ~trusting
             back_nonfinite = trusting & ~accept & ~singular & finite_upd
