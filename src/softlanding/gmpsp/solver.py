@@ -107,8 +107,8 @@ strongly curved constraint (swing-ups, manipulators, U-turns) ``H_c`` is of the 
 
 * ``lambda`` is the least-squares multiplier at ``u``, ``argmin |grad f + C^T lambda|_{M^-1}
   = -A_lambda^-1 b_lambda`` (the same factor as the plain step), and ``H_c`` the exact Hessian
-  of ``u -> lambda^T h(x_N(u))`` by ``jax.hessian`` through the rollout (dense, ``N m``
-  square).
+  of ``u -> lambda^T h(x_N(u))`` through the rollout by the second-order adjoint
+  (:func:`output_hessian`; dense, ``N m`` square).
 * In coordinates ``v = L^T d`` (``M = L L^T``, so the trust region ``|v| <= Delta`` is the same
   ``R dt`` metric) the model is ``q(v) = g^T v + 1/2 v^T B v`` with ``g = L^T u`` (the gradient
   of ``f``), ``B = I + L^-1 H_c L^-T``, and the linearised constraint ``e + C_v v`` with
@@ -135,9 +135,10 @@ strongly curved constraint (swing-ups, manipulators, U-turns) ``H_c`` is of the 
   tangential step (reduced Hessian positive definite), uncorrected. Near a solution that
   satisfies the second-order sufficient conditions these are SQP steps with the exact
   Hessian, hence locally quadratic.
-* Cost per iteration: ``N m`` forward-over-reverse passes through the rollout for ``H_c``, a
-  QR factorisation and a symmetric eigendecomposition of order ``N m``, i.e. ``O((N m)^3)``:
-  milliseconds for ``N m`` of a few hundred. The plain mode stays the default (the lunar
+* Cost per iteration: per-step Hessians of the transition and one ``N m x N (n + m)`` by
+  ``N (n + m) x N m`` product for ``H_c``, a QR factorisation and a symmetric
+  eigendecomposition of order ``N m``, i.e. ``O((N m)^3)``: milliseconds for ``N m`` of a few
+  hundred. The plain mode stays the default (the lunar
   problem converges in two plain steps, at a fraction of the cost); under ``jax.vmap`` the
   correction's ``lax.cond`` becomes a select, so every batched trial pays for it.
 
@@ -505,6 +506,63 @@ def sensitivities(
     return B / jnp.diff(t)[:, None, None]
 
 
+def output_hessian(
+    problem: Problem,
+    t: jax.Array,
+    x: jax.Array,
+    u: jax.Array,
+    params: Any,
+    weights: jax.Array,
+    unroll: int = 1,
+) -> jax.Array:
+    """Hessian of ``u -> weights^T h(x_N(u))`` through the rollout, shape ``(N m, N m)``
+    (controls flattened time-major), by the second-order adjoint.
+
+    With the adjoint ``mu_N = (dh/dx)^T weights``, ``mu_k = Phi_k^T mu_{k+1}`` and the
+    sensitivity ``S_k = d(x_k, u_k)/du`` (``X_0 = 0``, ``X_{k+1} = Phi_k X_k + G_k E_k``,
+    ``E_k`` the selector of ``u_k``), the chain rule gives::
+
+        H = sum_k S_k^T d^2(mu_{k+1}^T F_k)/d(x, u)^2 S_k + X_N^T d^2(weights^T h)/dx^2 X_N
+
+    (the first-order terms are the adjoint's). The per-step Hessians are one forward-over-
+    reverse pass of the transition vectorised over the steps, and the sum one matrix
+    product: several times faster than ``jax.hessian`` of the rollout, which pushes ``N m``
+    tangents through the whole scan (the test compares the two).
+    """
+    Phi, G = discrete_jacobians(problem, t, x, u, params)  # (N, n, n), (N, n, m)
+    N, n, m = G.shape
+    nm = N * m
+    dt = jnp.diff(t)
+    wsum = lambda xx: jnp.dot(weights, problem.output(xx, params))  # noqa: E731
+    muN = jax.grad(wsum)(x[-1])
+
+    def back(mu, Phik):
+        return Phik.T @ mu, mu  # emits mu_{k+1} for step k
+
+    _, mus = jax.lax.scan(back, muN, Phi, reverse=True, unroll=unroll)  # (N, n): mu_{k+1}
+
+    def step_hessian(tk, dtk, xk, uk, mu):
+        def hk(z):
+            return jnp.dot(mu, problem.transition(tk, dtk, z[:n], z[n:], params))
+
+        return jax.hessian(hk)(jnp.concatenate([xk, uk]))
+
+    Hk = jax.vmap(step_hessian)(t[:-1], dt, x[:-1], u, mus)  # (N, n + m, n + m)
+    sel = jnp.eye(nm).reshape(N, m, nm)  # E_k
+
+    def fwd(X, inp):
+        Phik, Gk, Ek = inp
+        return Phik @ X + Gk @ Ek, X
+
+    XN, Xs = jax.lax.scan(fwd, jnp.zeros((n, nm)), (Phi, G, sel), unroll=unroll)  # X_k
+    S = jnp.concatenate([Xs, sel], axis=1)  # (N, n + m, nm)
+    T = jnp.einsum("kab,kbj->kaj", Hk, S)
+    H = jnp.einsum("kai,kaj->ij", S, T)
+    HN = jax.hessian(wsum)(x[-1])
+    H = H + XN.T @ HN @ XN
+    return 0.5 * (H + H.T)
+
+
 # outputs up to this size use the unrolled factorisation (no LAPACK custom call, so XLA CPU
 # can compile the whole iteration loop into one function); larger ones use LAPACK
 _UNROLLED_MAX_OUTPUTS = 12
@@ -692,16 +750,11 @@ def make_solve(problem: Problem, options: Options = Options()) -> Callable[..., 
             RiBt, dinv, L_use, _ = factor
             return -jnp.einsum("kip,p->ki", RiBt, dinv * _cholesky_solve(L_use, dinv * r))
 
-        def exact_terms(u, Bs, normal, factor):
+        def exact_terms(xs, u, Bs, normal, factor):
             """Second-order model of the exact-Hessian step (module docstring): eigenbasis
             ``E`` of the reduced Hessian, its eigenvalues and the model's coefficients."""
-            lam_ls = factor[3]  # least-squares multiplier at u
-
-            def curvature(uf):
-                xs_ = rollout(problem, t, x0, uf.reshape(N, m), params, options.unroll)
-                return jnp.dot(lam_ls, problem.output(xs_[-1], params))
-
-            Hc = jax.hessian(curvature)(u.reshape(nm))  # (nm, nm)
+            # least-squares multiplier at u; H_c by the second-order adjoint
+            Hc = output_hessian(problem, t, xs, u, params, factor[3], options.unroll)
             Bsd = Bs * dt[:, None, None]
             if Linv is None:
                 li = (1.0 / Lk).reshape(nm)
@@ -880,7 +933,7 @@ def make_solve(problem: Problem, options: Options = Options()) -> Callable[..., 
             finite_upd = jnp.all(jnp.isfinite(full)) & jnp.all(jnp.isfinite(lam))
             ex = ()
             if exact:
-                ex = exact_terms(u, Bs, normal, factor)
+                ex = exact_terms(xs, u, Bs, normal, factor)
                 finite_upd &= jnp.all(jnp.array([jnp.all(jnp.isfinite(a)) for a in ex]))
             else:
                 factor = ()
