@@ -114,3 +114,13 @@ def test_no_progress_is_its_own_status():
     res = spec.solve(Options(max_iterations=50, watchdog=0, max_trials=1))
     assert res.status == Status.NO_PROGRESS and res.status_name == "no_progress"
     assert not res.converged
+
+
+def test_the_second_order_corrections_do_the_work_on_the_cart_pole(exact_results):
+    """Without them the penalty merit rejects or shortens the tangential steps along the
+    curved constraint (the Maratos effect): 50 iterations do not reach the solution."""
+    res = PROBLEMS["cartpole"].solve(
+        Options(max_iterations=50, hessian="exact", second_order_corrections=0)
+    )
+    assert not res.converged and res.status == Status.MAX_ITERATIONS
+    assert exact_results["cartpole"].converged

@@ -32,6 +32,9 @@ def test_trust_region_subproblem_is_the_global_minimiser(seed):
     if seed % 4 == 1:  # the hard case: no gradient along the lowest eigenvector
         lam[0] = -abs(lam[0]) - 1.0
         a[0] = 0.0
+    if seed % 4 == 3:  # near the hard case: a tiny gradient along the lowest eigenvector
+        lam[0] = -abs(lam[0]) - 1.0
+        a[0] = 1e-13 * (-1.0) ** seed
     radius = float(rng.uniform(0.05, 3.0))
     w, newton = _trust_region_subproblem(jnp.asarray(lam), jnp.asarray(a), jnp.asarray(radius))
     w = np.asarray(w)
@@ -42,6 +45,8 @@ def test_trust_region_subproblem_is_the_global_minimiser(seed):
         np.testing.assert_allclose(lam * w, -a, atol=1e-10)
     else:
         assert nw == pytest.approx(radius, rel=1e-8)
+        if abs(a[0]) > 0 and seed % 4 == 3:  # the long step goes against the gradient
+            assert w[0] * a[0] <= 0.0
         nz = np.abs(w) > 1e-8
         shifts = -(a[nz] + lam[nz] * w[nz]) / w[nz]
         s = np.median(shifts)

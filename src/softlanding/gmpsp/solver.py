@@ -121,13 +121,15 @@ strongly curved constraint (swing-ups, manipulators, U-turns) ``H_c`` is of the 
   indefinite (negative curvature along the constraint) or the Newton step does not fit (Moré
   & Sorensen 1983; Nocedal & Wright 2006 §4.3).
 * The predicted reduction is ``pred = -q(v) + mu (|S e| - |S (e + C d)|)`` (the model now holds
-  the curvature term ``1/2 d^T H_c d``); ``mu``, ``ared``, the ratio test and the radius update
-  are those of the plain mode.
+  the curvature term ``1/2 d^T H_c d``, where the plain mode uses the exact change of ``J / 2``);
+  ``mu`` is raised by the same rule with ``q(v)`` in place of that change, and ``ared``, the
+  ratio test and the radius update are those of the plain mode.
 * Second-order correction (Maratos effect): the penalty sees the error's curvature along a
   tangential step that the linearisation does not, so good steps score a low ratio. When a
-  trial's ratio is below 0.75, up to ``second_order_corrections`` (3) normal steps ``d <- d -
-  M^-1 C^T A_lambda^-1 (e(u + d) - (e + C d))`` on the same factor (one rollout each) take the
-  error's curvature out of the trial point, and the corrected trial is kept where its ratio is
+  trial ``d_0``'s ratio is below 0.75, up to ``second_order_corrections`` (3) normal steps
+  ``d <- d - M^-1 C^T A_lambda^-1 (e(u + d) - (e + C d_0))`` on the same factor (one rollout
+  each) move the trial point back to the error the linearisation predicted for ``d_0``, and
+  the corrected trial is kept where its ratio (against ``d_0``'s predicted reduction) is
   higher (Nocedal & Wright 2006 §15.6 and §18.3; Fletcher 1982, Math. Prog. Study 17).
 * Every step passes the trust-region test (no watchdog phase); the first radius is the larger
   of ``|u_0|_M`` and the norm of a unit control ``sqrt(sum_k mean(diag R_k) dt_k)``. A *whole*
@@ -136,10 +138,10 @@ strongly curved constraint (swing-ups, manipulators, U-turns) ``H_c`` is of the 
   satisfies the second-order sufficient conditions these are SQP steps with the exact
   Hessian, hence locally quadratic.
 * Cost per iteration: per-step Hessians of the transition and one ``N m x N (n + m)`` by
-  ``N (n + m) x N m`` product for ``H_c``, a QR factorisation and a symmetric
-  eigendecomposition of order ``N m``, i.e. ``O((N m)^3)``: milliseconds for ``N m`` of a few
-  hundred. The plain mode stays the default (the lunar
-  problem converges in two plain steps, at a fraction of the cost); under ``jax.vmap`` the
+  ``N (n + m) x N m`` product for ``H_c``, a QR factorisation of order ``N m`` and a
+  symmetric eigendecomposition of order ``N m - p``, i.e. ``O((N m)^3)``: milliseconds for
+  ``N m`` of a few hundred. The plain mode stays the default (the lunar problem converges in
+  two plain steps, at a fraction of the cost); under ``jax.vmap`` the
   correction's ``lax.cond`` becomes a select, so every batched trial pays for it.
 
 Rank-deficient sensitivities
@@ -618,7 +620,10 @@ def _trust_region_subproblem(
     w_lo = -a / (lam + lo)
     n_lo = jnp.linalg.norm(w_lo)
     hard = n_lo <= radius
-    tau = jnp.sqrt(jnp.maximum(radius**2 - n_lo**2, 0.0))
+    # lengthen the lowest-eigenvector component (the same sign as w_lo's, against a_0) until
+    # |w| = radius; w_lo[0] is small but, in floating point, not zero
+    w0 = jnp.abs(w_lo[0])
+    tau = jnp.sqrt(jnp.maximum(radius**2 - n_lo**2 + w0**2, 0.0)) - w0
     w_hard = w_lo.at[0].add(jnp.where(a[0] > 0.0, -tau, tau))
     # |w(hi)| <= |a| / (lam_0 + hi) <= radius
     hi = lo + jnp.linalg.norm(a) / radius + big + tiny
@@ -892,7 +897,8 @@ def make_solve(problem: Problem, options: Options = Options()) -> Callable[..., 
                     jnp.maximum(delta, 3.0 * dnorm),
                     jnp.where(ratio < 0.25, 0.5 * dnorm, delta),
                 ),
-                0.25 * jnp.where(finite, dnorm, jnp.minimum(delta, dnorm)),
+                # a non-finite trial (whose step norm may be NaN) shrinks the radius
+                0.25 * jnp.where(finite, dnorm, jnp.where(jnp.isfinite(dnorm), dnorm, delta)),
             )
             converged = accept & ~perturb & whole & small & within
             merit_n = c1 + mu_n * jnp.linalg.norm(scale * e_t)
