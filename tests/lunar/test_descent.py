@@ -101,6 +101,8 @@ def test_fixed_time_fuel_matches_convex_peer(r0, v0, tf):
     peer = solve_gfold(case.gfold(tf, N))
     assert sol.converged and peer.success, (sol.message, peer.status)
     assert abs(sol.fuel_kg - peer.fuel_kg) <= 0.01 * peer.fuel_kg
+    # the work is reported: at least one linearisation and one dual Newton step
+    assert sol.iterations >= 1 and sol.dual_iterations >= 1
 
 
 @pytest.fixture(scope="module")

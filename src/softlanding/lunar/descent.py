@@ -107,7 +107,9 @@ class DescentSolution:
     ``converged`` is True only for a solution (status ``"converged"``); otherwise the arrays
     are the last iterate, for diagnosis, and ``message`` says why (for ``"infeasible"``, the
     binding quantity). ``constraint_violation`` maps each active constraint to its largest
-    violation over the nodes (N, degrees, m, m/s, kg; 0 when satisfied).
+    violation over the nodes (N, degrees, m, m/s, kg; 0 when satisfied). ``iterations`` are
+    the outer (linearisation) updates and ``dual_iterations`` the Newton steps of the dual
+    summed over them, of the chosen solve when the flight time is free.
     """
 
     status: str
@@ -125,6 +127,7 @@ class DescentSolution:
     constraint_violation: dict[str, float]
     window_s: tuple[float, float] | None = None
     solves: int = 1
+    dual_iterations: int = 0
     extra: dict[str, Any] = field(default_factory=dict)
 
 
@@ -297,6 +300,7 @@ def solve_descent(
         flight_time_s=tf,
         cost=float(res.cost),
         iterations=int(res.iterations),
+        dual_iterations=int(res.dual_iterations),
         constraint_violation=viol,
         window_s=window,
         solves=solves,
