@@ -111,6 +111,7 @@ def _warn_once(reason: str) -> None:
             stacklevel=3,
         )
 
+
 # contractions up to this many multiply-adds per lane are expanded into a broadcast multiply
 # and a sum; larger ones use the jax.vmap fallback (a batched dot kernel)
 _DOT_EXPAND_MAX = 4096
@@ -262,6 +263,11 @@ def _to_batched(x: Any, shape: tuple[int, ...], size: int) -> Any:
     return lax.broadcast_in_dim(x, tuple(shape) + (size,), tuple(range(x.ndim)))
 
 
+# ``jax.extend.core.DropVar`` (an unused equation output) is absent from jax 0.7.0; there
+# a dropped output is simply stored under its own, never read, variable
+_DROP_VAR = getattr(jex.core, "DropVar", None)
+
+
 def _eval_closed(closed: Any, args: Sequence[Value], size: int) -> list[Value]:
     consts = [(c, False) for c in closed.consts]
     return _eval_jaxpr(closed.jaxpr, consts, args, size)
@@ -283,7 +289,7 @@ def _eval_jaxpr(jaxpr: Any, consts: Sequence[Value], args: Sequence[Value], size
         invals = [read(v) for v in eqn.invars]
         outs = _eval_eqn(eqn, invals, size)
         for var, val in zip(eqn.outvars, outs, strict=True):
-            if not isinstance(var, jex.core.DropVar):
+            if _DROP_VAR is None or not isinstance(var, _DROP_VAR):
                 env[var] = val
     return [read(v) for v in jaxpr.outvars]
 
