@@ -55,8 +55,8 @@ test-docs: $(STAMP)
 # G-MPSP Jacobian pass, the campaign hash, the batch-last interpreter of the quadrotor chunks,
 # which reads jaxprs, the XLA CPU options, the core numerics), to keep
 # CI near its 30-minute aim; `make test-lowest-full` runs the whole suite there (9-37 min on
-# 2 cores, with and without warm compile caches; it passed on jax/jaxlib 0.7.0 at 318f618,
-# 2026-12-18: 554 passed, 1 skipped (RotorPy, not in that environment), 3 xfailed, 522 s).
+# 2 cores, with and without warm compile caches; it passed on jax/jaxlib 0.7.0 at 5c93d91,
+# 2026-12-18: 588 passed, 1 skipped (RotorPy, not in that environment), 629 s).
 LOWEST_TESTS ?= tests/core tests/gmpsp/test_jacobian_pass.py tests/montecarlo/test_campaign_hash.py \
 	tests/montecarlo/test_batch_layout.py
 test-lowest: $(STAMP_LOW)
