@@ -779,6 +779,37 @@ def make_solve(problem: Problem, options: Options = Options()) -> Callable[..., 
             Bvn = Bh @ vn
             return (E, lam_r, E.T @ g, E.T @ Bvn, g @ vn, vn @ Bvn, vn)
 
+        def conclude(
+            step, u_t, xs_t, y_t, e_t, finite, dj, c1, pred, ratio, delta, mu_n, perturb, whole,
+            trusted,
+        ):  # fmt: skip
+            """Accept or reject a trial (ratio test, or a trusted whole step), update the
+            radius and test convergence; shared by both step kinds. ``dj`` is the change of
+            ``J / 2``, ``c1`` its new value, ``whole`` an untruncated step."""
+            du = jnp.max(jnp.abs(step))
+            small = du <= options.control_rtol * jnp.max(jnp.abs(u_t)) + options.control_atol
+            within = jnp.all(jnp.abs(e_t) <= tol)
+            noise = within & ((dj <= 0.0) | small)  # feasible and no worse: past the merit
+            tested = ((pred > 0.0) & (ratio >= eta)) | noise
+            accept = finite & (perturb | trusted | tested)
+            dnorm = jnp.sqrt(_hnorm2(step, R, dt))
+            delta_n = jnp.where(
+                accept,
+                jnp.where(
+                    (ratio > 0.75) | noise | perturb,
+                    jnp.maximum(delta, 3.0 * dnorm),
+                    jnp.where(ratio < 0.25, 0.5 * dnorm, delta),
+                ),
+                # a non-finite trial (whose step norm may be NaN) shrinks the radius
+                0.25
+                * jnp.where(
+                    finite, dnorm, jnp.where(jnp.isfinite(dnorm), jnp.minimum(delta, dnorm), delta)
+                ),
+            )
+            converged = accept & ~perturb & whole & small & within
+            merit_n = c1 + mu_n * jnp.linalg.norm(scale * e_t)
+            return (u_t, xs_t, y_t, e_t, accept, converged, delta_n, mu_n, merit_n, pred)
+
         def trial(u, e, Bs, u_gmpsp, full, normal, delta, mu, perturb, trusting):
             """One trust-region trial from ``u`` (or the perturbation, when ``perturb``)."""
             tang = full - normal
@@ -805,25 +836,10 @@ def make_solve(problem: Problem, options: Options = Options()) -> Callable[..., 
             pred = -dj + mu_n * vred
             ared = (c0 + mu_n * nse) - (c1 + mu_n * jnp.linalg.norm(scale * e_t))
             ratio = jnp.where(pred > 0.0, ared / jnp.where(pred > 0.0, pred, 1.0), -1.0)
-            du = jnp.max(jnp.abs(step))
-            small = du <= options.control_rtol * jnp.max(jnp.abs(u_t)) + options.control_atol
-            within = jnp.all(jnp.abs(e_t) <= tol)
-            noise = within & ((dj <= 0.0) | small)  # feasible and no worse: past the merit
-            tested = ((pred > 0.0) & (ratio >= eta)) | noise
-            accept = finite & (perturb | (trusting & whole) | tested)
-            dnorm = jnp.sqrt(_hnorm2(step, R, dt))
-            delta_n = jnp.where(
-                accept,
-                jnp.where(
-                    (ratio > 0.75) | noise | perturb,
-                    jnp.maximum(delta, 3.0 * dnorm),
-                    jnp.where(ratio < 0.25, 0.5 * dnorm, delta),
-                ),
-                0.25 * jnp.where(finite, dnorm, jnp.minimum(delta, dnorm)),
-            )
-            converged = accept & ~perturb & whole & small & within
-            merit_n = c1 + mu_n * jnp.linalg.norm(scale * e_t)
-            return (u_t, xs_t, y_t, e_t, accept, converged, delta_n, mu_n, merit_n, pred)
+            return conclude(
+                step, u_t, xs_t, y_t, e_t, finite, dj, c1, pred, ratio, delta, mu_n, perturb,
+                whole, trusting & whole,
+            )  # fmt: skip
 
         def trial_exact(u, e, Bs, normal, factor, ex, delta, mu, perturb):
             """One trust-region trial of the exact-Hessian step (module docstring), with
@@ -878,31 +894,13 @@ def make_solve(problem: Problem, options: Options = Options()) -> Callable[..., 
             y_t = jnp.where(use, y_s, y_t)
             e_t = jnp.where(use, e_s, e_t)
             ratio = jnp.where(use, ratio_s, ratio)
-            step = u_t - u
-            whole = (gn == 1.0) & newton & ~use
             finite = jnp.all(jnp.isfinite(xs_t)) & jnp.all(jnp.isfinite(u_t))
             c1 = 0.5 * _cost(u_t, R, dt)
-            dj = c1 - c0
-            du = jnp.max(jnp.abs(step))
-            small = du <= options.control_rtol * jnp.max(jnp.abs(u_t)) + options.control_atol
-            within = jnp.all(jnp.abs(e_t) <= tol)
-            noise = within & ((dj <= 0.0) | small)
-            tested = ((pred > 0.0) & (ratio >= eta)) | noise
-            accept = finite & (perturb | tested)
-            dnorm = jnp.sqrt(_hnorm2(step, R, dt))
-            delta_n = jnp.where(
-                accept,
-                jnp.where(
-                    (ratio > 0.75) | noise | perturb,
-                    jnp.maximum(delta, 3.0 * dnorm),
-                    jnp.where(ratio < 0.25, 0.5 * dnorm, delta),
-                ),
-                # a non-finite trial (whose step norm may be NaN) shrinks the radius
-                0.25 * jnp.where(finite, dnorm, jnp.where(jnp.isfinite(dnorm), dnorm, delta)),
-            )
-            converged = accept & ~perturb & whole & small & within
-            merit_n = c1 + mu_n * jnp.linalg.norm(scale * e_t)
-            return (u_t, xs_t, y_t, e_t, accept, converged, delta_n, mu_n, merit_n, pred)
+            whole = (gn == 1.0) & newton & ~use
+            return conclude(
+                u_t - u, u_t, xs_t, y_t, e_t, finite, c1 - c0, c1, pred, ratio, delta, mu_n,
+                perturb, whole, jnp.bool_(False),
+            )  # fmt: skip
 
         xs0, y0, e0 = evaluate(u0)
         hist_e = jnp.full((K + 1, p), jnp.nan).at[0].set(e0)
