@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -66,3 +67,99 @@ def test_problem_checks():
         ConstrainedProblem(PROBLEM, pointing_axis=(0.0, 0.0, 0.0), objective="energy")
     with pytest.raises(ValueError, match="kappa"):
         COptions(kappa_final=2.0)
+
+
+# --- enforced path constraints ---------------------------------------------------------------
+
+
+def _dint(t, x, u, p):
+    """Double integrator, x = (position [m], velocity [m/s]), u = acceleration [m/s^2]."""
+    del t, p
+    return jnp.stack([x[1], u[0]])
+
+
+def _dint_out(x, p):
+    del p
+    return x
+
+
+def _speed_limit(t, x, p):
+    del t
+    return jnp.stack([p - x[1]])
+
+
+DINT = ConstrainedProblem(
+    Problem(dynamics=_dint, output=_dint_out, substeps=1),
+    path_constraints=_speed_limit,
+    objective="energy",
+)
+
+
+def _slsqp_reference(t, vmax):
+    """The same discrete problem by SciPy's SLSQP (an independent solver): the ZOH double
+    integrator is linear in the controls, minimise sum u_k^2 dt_k to (1, 0) with v_k <= vmax."""
+    from scipy.optimize import minimize
+
+    dt = np.diff(t)
+    n = dt.size
+
+    # x_{k+1} = A_k x_k + b_k u_k, exact for the ZOH double integrator
+    def states(u):
+        x = np.zeros((n + 1, 2))
+        for k in range(n):
+            x[k + 1] = [x[k, 0] + x[k, 1] * dt[k] + 0.5 * u[k] * dt[k] ** 2, x[k, 1] + u[k] * dt[k]]
+        return x
+
+    cons = [
+        {"type": "eq", "fun": lambda u: states(u)[-1] - np.array([1.0, 0.0])},
+        {"type": "ineq", "fun": lambda u: vmax - states(u)[1:-1, 1]},
+    ]
+    res = minimize(lambda u: np.sum(u**2 * dt), np.zeros(n), constraints=cons, method="SLSQP",
+                   options={"ftol": 1e-14, "maxiter": 500})  # fmt: skip
+    assert res.success, res.message
+    return res.x, states(res.x)
+
+
+@pytest.mark.parametrize("vmax", [1.2, 1.05])
+def test_speed_limit_is_enforced_and_matches_an_independent_solver(vmax):
+    # rest to rest over 1 m in 1 s: the unconstrained energy optimum peaks at 1.5 m/s
+    n = 24
+    t = np.linspace(0.0, 1.0, n + 1)
+    f = jitted_constrained(DINT, COptions())
+    x0, y = np.zeros(2), np.array([1.0, 0.0])
+    res = f(t, x0, np.zeros((n, 1)), y, np.ones(n), np.float64(vmax), np.full(2, 1e-9), -1.0,
+            np.array([1e-9]))  # fmt: skip
+    assert int(res.status) == CStatus.CONVERGED
+    free = f(t, x0, np.zeros((n, 1)), y, np.ones(n), np.float64(10.0), np.full(2, 1e-9), -1.0)
+    assert float(free.cost) < float(res.cost)  # the limit binds
+    u_ref, x_ref = _slsqp_reference(t, vmax)
+    v = np.asarray(res.x)[:, 1]
+    assert v.max() <= vmax + 1e-8 and v.max() >= vmax - 1e-8
+    assert float(res.path_violation[0]) <= 1e-8
+    np.testing.assert_allclose(np.asarray(res.u)[:, 0], u_ref, atol=1e-4)
+    np.testing.assert_allclose(float(res.cost), np.sum(u_ref**2 * np.diff(t)), rtol=1e-6)
+
+
+def test_path_rows_zero_only_reports_the_violation():
+    n = 24
+    t = np.linspace(0.0, 1.0, n + 1)
+    f = jitted_constrained(DINT, COptions(path_rows=0))
+    res = f(t, np.zeros(2), np.zeros((n, 1)), np.array([1.0, 0.0]), np.ones(n), np.float64(1.2),
+            np.full(2, 1e-9), -1.0)  # fmt: skip
+    assert int(res.status) == CStatus.CONVERGED
+    assert float(res.path_violation[0]) == pytest.approx(0.3, abs=0.02)  # 1.5 - 1.2 m/s
+
+
+def test_infeasible_path_limit_is_reported():
+    # 1 m in 1 s needs a mean speed of 1 m/s: a 0.9 m/s limit admits no plan
+    n = 24
+    t = np.linspace(0.0, 1.0, n + 1)
+    f = jitted_constrained(DINT, COptions())
+    res = f(t, np.zeros(2), np.zeros((n, 1)), np.array([1.0, 0.0]), np.ones(n), np.float64(0.9),
+            np.full(2, 1e-9), -1.0)  # fmt: skip
+    assert int(res.status) == CStatus.INFEASIBLE
+
+
+def test_path_rows_option_is_checked():
+    with pytest.raises(ValueError, match="path_rows"):
+        COptions(path_rows=-1)

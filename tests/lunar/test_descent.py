@@ -173,3 +173,91 @@ def test_infeasible_propellant_is_named():
     case = dataclasses.replace(LUNAR, dry_mass_kg=520.0)
     sol = _solve(case, 30.0)
     assert sol.status == "infeasible" and sol.message.startswith("vehicle.dry_mass_kg")
+
+
+# --- enforced path constraints (glide slope, speed) ------------------------------------------
+
+#: A low, fast approach to a far site (initial elevation 26.6 deg seen from the site): a 26 deg
+#: glide slope binds just after the start and costs about 0.9 % of propellant at 30 s.
+GLIDE = dataclasses.replace(
+    LUNAR, r0_m=(0.0, 0.0, 200.0), v0_mps=(20.0, 0.0, -15.0), site_m=(400.0, 0.0, 0.0)
+)
+
+
+def _elevation_margin(case: DescentCase, xs: np.ndarray) -> np.ndarray:
+    rel = xs[:, :3] - np.asarray(case.site_m)
+    return rel[:, 2] - np.tan(np.radians(case.glide_slope_deg)) * np.linalg.norm(rel[:, :2], axis=1)
+
+
+def _resimulated(case: DescentCase, sol) -> np.ndarray:
+    return np.asarray(resimulate(sol.t, _x0(case), sol.accel_mps2, _params(case), substeps=20))
+
+
+@pytest.mark.parametrize("tf", [30.0, 40.0])
+def test_active_glide_slope_is_enforced_and_matches_peer(tf):
+    case = dataclasses.replace(GLIDE, glide_slope_deg=26.0)
+    sol = _solve(case, tf)
+    free = _solve(GLIDE, tf)
+    peer = solve_gfold(case.gfold(tf, N))
+    assert sol.converged, sol.message
+    assert peer.success
+    # the cone binds: the plan without it passes below, and keeping it costs propellant
+    assert _elevation_margin(case, free.x).min() <= -1.0
+    assert sol.fuel_kg >= free.fuel_kg * 1.005
+    assert abs(sol.fuel_kg - peer.fuel_kg) <= 0.01 * peer.fuel_kg
+    assert _elevation_margin(case, sol.x)[:-1].min() >= -1e-5  # every node, solver's model
+    assert sol.constraint_violation["glide_slope_m"] <= 1e-5
+    xs = _resimulated(case, sol)  # truth model: within 0.5 % of the 200 m height
+    assert _elevation_margin(case, xs).min() >= -0.005 * 200.0
+
+
+@pytest.mark.parametrize(
+    ("case", "tf"),
+    [
+        (dataclasses.replace(LUNAR, max_speed_mps=12.0), 30.0),
+        (dataclasses.replace(MARS, max_speed_mps=60.0), 58.0),
+    ],
+    ids=["lunar-12mps", "mars-60mps"],
+)
+def test_active_speed_limit_is_enforced_and_matches_peer(case, tf):
+    sol = _solve(case, tf)
+    free = _solve(dataclasses.replace(case, max_speed_mps=None), tf)
+    peer = solve_gfold(case.gfold(tf, N))
+    assert sol.converged, sol.message
+    assert peer.success
+    # the limit binds: the plan without it flies faster, and keeping it costs propellant
+    assert np.linalg.norm(free.x[:, 3:6], axis=1).max() >= case.max_speed_mps + 1.0
+    assert sol.fuel_kg > free.fuel_kg
+    assert abs(sol.fuel_kg - peer.fuel_kg) <= 0.01 * peer.fuel_kg
+    speed = np.linalg.norm(sol.x[:, 3:6], axis=1)
+    assert speed.max() <= case.max_speed_mps + 1e-5
+    assert np.sum(speed >= case.max_speed_mps - 1e-3) >= 3  # it rides the limit
+    xs = _resimulated(case, sol)
+    assert np.linalg.norm(xs[:, 3:6], axis=1).max() <= case.max_speed_mps * 1.005
+
+
+def test_mars_free_time_with_active_speed_limit_matches_peer():
+    case = dataclasses.replace(MARS, max_speed_mps=60.0)
+    sol = _solve(case, "free", t_bracket_s=case.t_bracket_s)
+    peer = optimal_flight_time(case.gfold(60.0, N), *case.t_bracket_s, tol_s=0.1, full=True)
+    assert sol.converged, sol.message
+    assert abs(sol.fuel_kg - peer.result.fuel_kg) <= 0.01 * peer.result.fuel_kg
+    assert abs(sol.flight_time_s - peer.t_opt_s) <= 1.0
+    assert np.linalg.norm(sol.x[:, 3:6], axis=1).max() <= 60.0 + 1e-5
+
+
+def test_infeasible_glide_slope_is_named():
+    # 26.8 deg: steeper than the elevation the lander can keep at 30 s (the peer agrees)
+    case = dataclasses.replace(GLIDE, glide_slope_deg=26.8)
+    sol = _solve(case, 30.0)
+    assert sol.status == "infeasible"
+    assert sol.message.startswith("guidance.glide_slope_deg = 26.8 deg"), sol.message
+    assert not solve_gfold(case.gfold(30.0, N)).success
+
+
+def test_infeasible_speed_limit_is_named():
+    case = dataclasses.replace(LUNAR, max_speed_mps=8.0)  # the lander starts at 8.66 m/s
+    sol = _solve(case, 30.0)
+    assert sol.status == "infeasible"
+    assert sol.message.startswith("guidance.max_speed_mps = 8 m/s"), sol.message
+    assert not solve_gfold(case.gfold(30.0, N)).success

@@ -75,6 +75,10 @@ class GfoldProblem:
         Number of transcription intervals.
     glide_slope_deg : float or None
         Minimum elevation of the vehicle seen from the site [deg]; ``None`` disables it.
+    site_m : tuple of 3 floats or None
+        Apex of the glide-slope cone, the landing site [m]; ``None``: ``rf_m`` (a touchdown
+        at the site). With an engine cut-off above the site, ``rf_m`` is the cut-off point
+        and the site lies below it.
     pointing_limit_deg : float or None
         Largest angle of the thrust from the vertical ``+z`` [deg], in ``(0, 180]``; ``None``
         disables it.
@@ -99,6 +103,7 @@ class GfoldProblem:
     pointing_limit_deg: float | None = None
     max_speed_mps: float | None = None
     dry_mass_kg: float | None = None
+    site_m: tuple[float, float, float] | None = None
 
     def __post_init__(self) -> None:
         checks = [
@@ -114,6 +119,11 @@ class GfoldProblem:
             ("pointing_limit_deg", lambda x: 0 < x <= 180, "must be in (0, 180] or None"),
             ("max_speed_mps", lambda x: x > 0, "must be > 0 or None"),
             ("dry_mass_kg", lambda x: 0 < x < self.m0_kg, "must be in (0, m0_kg) or None"),
+            (
+                "site_m",
+                lambda x: len(x) == 3 and bool(np.all(np.isfinite(np.asarray(x, dtype=float)))),
+                "must be 3 finite numbers or None",
+            ),
         ]
         for name, ok_fn, msg in optional:
             val = getattr(self, name)
@@ -203,7 +213,8 @@ def solve_gfold(problem: GfoldProblem, solver: str | None = None) -> GfoldResult
         cons.append(cp.multiply(mu_min, 1 - dw + cp.square(dw) / 2) <= s)
     if p.glide_slope_deg is not None:
         tan_g = np.tan(np.radians(p.glide_slope_deg))
-        rel = r - np.asarray(p.rf_m)[None, :]
+        apex = p.rf_m if p.site_m is None else p.site_m
+        rel = r - np.asarray(apex, dtype=float)[None, :]
         cons.append(cp.norm(rel[:, :2], axis=1) * tan_g <= rel[:, 2])
     if p.pointing_limit_deg is not None and p.pointing_limit_deg < 180.0:
         cons.append(u[:, 2] >= np.cos(np.radians(p.pointing_limit_deg)) * s)

@@ -9,8 +9,9 @@ terminal output of the unconstrained problem,
   (``lo > 0`` is the non-convex annulus of an engine that cannot throttle to zero; the bounds
   may depend on the state, e.g. ``T_min / m`` and ``T_max / m`` for a thrust acceleration);
 * optionally a pointing cone ``a . u >= |u| cos(theta_max)`` about a fixed unit axis ``a``;
-* optionally state path constraints ``c(t, x, params) >= 0`` (one vector per node), whose
-  largest violation over the nodes is reported (see "Path constraints" below).
+* optionally state path constraints ``c(t, x, params) >= 0`` (one vector per node), enforced
+  at every interior node, their largest violation over the nodes reported (see "Path
+  constraints" below).
 
 Problem (discrete, ``N`` intervals, control held on each)::
 
@@ -79,11 +80,33 @@ iterations (the first linearisation is about a guess, so one failure is not enou
 
 Path constraints
 ----------------
-``c(t, x, params) >= 0`` is evaluated at every node of the final rollout and its largest
-violation ``max_k max(0, -c_k)`` reported per component. They are **not** enforced by this
-update (enforcing them needs the node-to-node state sensitivities in (P) and a dual of
-dimension ``p + N q``); a caller that needs them must check ``path_violation``, as the lander
-layer does. This is a documented limitation, not a silent one.
+``c(t, x, params) >= 0`` is enforced at the interior nodes ``1 .. N-1`` by adding its
+linearisation to (P): for a row ``i`` (component ``j`` at node ``n``),
+``c_i + sum_{k<n} G_ik (u_k - u^p_k) dt_k >= 0`` with ``G_ik = (dc_j/dx_n) (dx_n/du_k) / dt_k``
+from the same backward recursion as ``Bs`` (the row's gradient is injected when the recursion
+reaches node ``n``; :func:`_stacked_sensitivities`). Dualising it with ``mu_i >= 0`` only
+changes the primer: ``p_k = Bs_k^T lambda - sum_i G_ik^T mu_i``, so the pointwise minimiser
+and the whole dual machinery are unchanged, with the stacked rows ``[Bs; -G]``, the stacked
+error ``[e; -c]`` and the multiplier ``nu = (lambda, mu)``. The dual is maximised over
+``mu >= 0`` by projected Newton steps (Bertsekas 1982, "Projected Newton methods for
+optimization problems with simple constraints", SIAM J. Control Optim. 20(2)): a row at its
+bound whose gradient points outwards is held there, the others take the damped Newton step,
+and every trial point is projected. Convergence is measured by the projected gradient
+``P(nu + grad g) - nu``, so a slack row must end with ``mu = 0`` and an active one with its
+linearised constraint met to ``path_tol``.
+
+Shapes are static under ``jit``, so the rows form a *working set* of ``COptions.path_rows``
+rows (default 48), re-chosen at every outer iteration from the current rollout: rows that
+carry a multiplier first, then the violated rows, most violated first (relative to
+``path_tol``). While no row is violated or carries a multiplier, the ``p x p`` dual of the
+unconstrained update runs instead (``lax.cond``), so inactive path constraints cost one
+evaluation per outer iteration. A constraint that is active at more than ``path_rows`` nodes
+cannot be held by the working set: the solve then ends ``MAX_ITERATIONS`` (not a solution),
+and a larger ``path_rows`` is needed. The terminal node is not in the working set (the
+terminal output fixes its state in the problems this is for; its value is still reported in
+``path_violation``). ``path_rows = 0`` switches enforcement off: the constraints are then only
+evaluated and reported. A solve is converged only when every interior node satisfies every
+path constraint to ``path_tol`` on the final rollout.
 
 Free final time
 ---------------
@@ -116,7 +139,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from softlanding.core import smalllinalg
-from softlanding.gmpsp.solver import Problem, rollout, sensitivities
+from softlanding.gmpsp.solver import Problem, _jacobians_minor, rollout
 
 Bounds = Callable[[Any, jax.Array, Any], tuple[jax.Array, jax.Array]]
 PathConstraints = Callable[[Any, jax.Array, Any], jax.Array]
@@ -149,7 +172,8 @@ class ConstrainedProblem:
         Unit axis ``a`` of the pointing cone in control space (normalised here); the half
         angle is a runtime argument. ``None``: no cone.
     path_constraints : callable or None
-        ``(t, x, params) -> c`` shape ``(q,)``, required ``c >= 0`` at every node (reported).
+        ``(t, x, params) -> c`` shape ``(q,)``, required ``c >= 0`` at every node (enforced at
+        the interior nodes, see "Path constraints" in the module docstring; reported at all).
     objective : str
         ``"fuel"`` (``sum |u_k| dt_k``) or ``"energy"`` (``sum r_k |u_k|^2 dt_k``).
     """
@@ -185,12 +209,16 @@ class COptions:
     control_rtol: float = 1e-4
     control_atol: float = 1e-9
     unroll: int = 1
+    path_rows: int = 48
 
     def __post_init__(self) -> None:
         for name in ("max_iterations", "dual_iterations", "line_search_steps", "unroll"):
             v = getattr(self, name)
             if isinstance(v, bool) or int(v) != v or int(v) < 1:
                 raise ValueError(f"{name} must be an integer >= 1 (got {v!r})")
+        v = self.path_rows
+        if isinstance(v, bool) or int(v) != v or int(v) < 0:
+            raise ValueError(f"path_rows must be an integer >= 0 (got {v!r})")
         if not 0 < self.kappa_final <= self.kappa0:
             raise ValueError("need 0 < kappa_final <= kappa0")
         if not 0 < self.kappa_factor < 1:
@@ -274,6 +302,46 @@ def _direction(q: jax.Array, axis: np.ndarray | None, cos_max: jax.Array):
     return d, s
 
 
+def _stacked_sensitivities(
+    prob: Problem,
+    t: jax.Array,
+    xs: jax.Array,
+    u: jax.Array,
+    params: Any,
+    row_grad: jax.Array,
+    row_node: jax.Array,
+    unroll: int,
+) -> jax.Array:
+    """Sensitivities of the terminal output and of ``K`` path rows, shape ``(N, p + K, m)``.
+
+    Row ``i`` is a scalar function of the state at node ``row_node[i]`` with gradient
+    ``row_grad[i]`` (K, n). One backward recursion carries both: ``W_N = [dh/dx; 0]``, the
+    gradient of row ``i`` injected when the recursion reaches its node, ``W_k = W_{k+1}
+    Phi_k`` and ``B_k = W_{k+1} G_k / dt_k`` (discrete eqs. 1.36-1.39 of the report; a row at
+    node ``n`` has ``B_k = 0`` for ``k >= n``: the state at ``n`` does not depend on later
+    controls). The first ``p`` rows equal :func:`softlanding.gmpsp.solver.sensitivities`."""
+    Phi, G = _jacobians_minor(prob, t, xs, u, params)
+    WN = jax.jacfwd(prob.output)(xs[-1], params)
+    n = Phi.shape[0]
+    N = u.shape[0]
+    K = row_grad.shape[0]
+    J = jnp.moveaxis(jnp.concatenate([Phi, G], axis=1), -1, 0)  # (N, n, n + m)
+    # injection for step k: the rows whose node is k + 1
+    at = row_node[None, :] == jnp.arange(1, N + 1)[:, None]  # (N, K)
+    inj = jnp.where(at[:, :, None], row_grad[None, :, :], 0.0)  # (N, K, n)
+    W0 = jnp.concatenate([WN, jnp.zeros((K, n), dtype=WN.dtype)], axis=0)
+    p = WN.shape[0]
+
+    def back(W, inp):
+        Jk, ik = inp
+        W = W.at[p:].add(ik)
+        WJ = jnp.sum(W[:, :, None] * Jk[None, :, :], axis=1)  # see solver.sensitivities
+        return WJ[:, :n], WJ[:, n:]
+
+    _, B = jax.lax.scan(back, W0, (J, inj), reverse=True, unroll=unroll)
+    return B / jnp.diff(t)[:, None, None]
+
+
 def make_constrained_solve(
     cproblem: ConstrainedProblem, options: COptions = COptions()
 ) -> Callable[..., CResult]:
@@ -281,17 +349,22 @@ def make_constrained_solve(
 
     Signature::
 
-        solve(t, x0, u_guess, y_target, weight, params, tol, cos_pointing) -> CResult
+        solve(t, x0, u_guess, y_target, weight, params, tol, cos_pointing, path_tol=None)
+            -> CResult
 
     ``t`` (N + 1,) grid; ``x0`` (n,); ``u_guess`` (N, m); ``y_target`` (p,); ``weight`` (N,)
     energy weights ``r_k > 0`` (ignored by the fuel objective); ``tol`` (p,) absolute
-    terminal tolerances; ``cos_pointing`` the cosine of the cone half angle (``-1``: off).
+    terminal tolerances; ``cos_pointing`` the cosine of the cone half angle (``-1``: off);
+    ``path_tol`` (q,) absolute tolerances of the path constraints (default ``1e-6`` each,
+    in the units of ``c``).
     """
     prob = cproblem.problem
     K = int(options.max_iterations)
     axis = None if cproblem.pointing_axis is None else np.asarray(cproblem.pointing_axis)
     fuel = cproblem.objective == "fuel"
     opt = options
+    path_fn = cproblem.path_constraints
+    enforce = path_fn is not None and int(opt.path_rows) > 0
 
     def bounds_of(t, xs, params, N):
         if cproblem.control_bounds is None:
@@ -303,7 +376,10 @@ def make_constrained_solve(
         nu = _norm(u)
         return jnp.sum(nu * dt) if fuel else jnp.sum(weight * nu**2 * dt)
 
-    def solve_fn(t, x0, u_guess, y_target, weight, params, tol, cos_pointing):
+    def path_values(t, xs, params):
+        return jax.vmap(lambda tk, xk: path_fn(tk, xk, params))(t, xs)  # (N + 1, q)
+
+    def solve_fn(t, x0, u_guess, y_target, weight, params, tol, cos_pointing, path_tol=None):
         t = jnp.asarray(t, dtype=jnp.float64)
         x0 = jnp.asarray(x0, dtype=jnp.float64)
         u0 = jnp.asarray(u_guess, dtype=jnp.float64)
@@ -314,126 +390,215 @@ def make_constrained_solve(
         N = u0.shape[0]
         p = y_target.shape[0]
         dt = jnp.diff(t)
+        if path_fn is not None:
+            q = int(jax.eval_shape(lambda: path_fn(t[0], x0, params)).shape[0])
+            ptol = (
+                jnp.full(q, 1e-6)
+                if path_tol is None
+                else jnp.broadcast_to(jnp.asarray(path_tol, dtype=jnp.float64), (q,))
+            )
+        else:
+            q = 0
+            ptol = jnp.zeros(0)
+        R = min(int(opt.path_rows), (N - 1) * q) if enforce else 0
+        interior = (jnp.arange(N + 1) >= 1) & (jnp.arange(N + 1) <= N - 1)
 
         def evaluate(u):
             xs = rollout(prob, t, x0, u, params, opt.unroll)
             return xs, prob.output(xs[-1], params) - y_target
 
-        def primal(lam, Bs, lo, hi, kappa, uref):
-            q = -jnp.einsum("kpm,p->km", Bs, lam)
-            d, s = _direction(q, axis, cosp)
+        def primal(nu, Bs, lo, hi, kappa, uref):
+            qv = -jnp.einsum("kpm,p->km", Bs, nu)
+            d, s = _direction(qv, axis, cosp)
             rho = uref * (s - 1.0) / kappa if fuel else s / (2.0 * weight)
             rho = jnp.clip(rho, lo, hi)
             return rho[:, None] * d
 
-        def dual_value(lam, u_new, Bs, u, e, kappa, uref):
-            nu = _norm(u_new)
-            ell = nu + 0.5 * kappa * nu**2 / uref if fuel else weight * nu**2
-            pk = jnp.einsum("kpm,p->km", Bs, lam)
-            return jnp.sum((ell + jnp.sum(pk * (u_new - u), axis=1)) * dt) + lam @ e
+        def dual_value(nu, u_new, Bs, u, e, kappa, uref):
+            nu_ = _norm(u_new)
+            ell = nu_ + 0.5 * kappa * nu_**2 / uref if fuel else weight * nu_**2
+            pk = jnp.einsum("kpm,p->km", Bs, nu)
+            return jnp.sum((ell + jnp.sum(pk * (u_new - u), axis=1)) * dt) + nu @ e
 
-        def dual_solve(lam0, Bs, u, e, lo, hi, kappa, uref):
-            def resid(lam):
-                un = primal(lam, Bs, lo, hi, kappa, uref)
+        def dual_solve(nu0, Bs, u, e, lo, hi, kappa, uref, tol_d, live):
+            # maximise the concave dual over nu = (lambda, mu), mu >= 0 (the path rows),
+            # by projected damped Newton (Bertsekas 1982, "Projected Newton methods for
+            # optimization problems with simple constraints", SIAM J. Control Optim. 20):
+            # rows at their bound whose gradient points outwards are fixed, the others take
+            # the Newton step, the trial point is projected; rows not ``live`` stay at 0
+            P = e.shape[0]
+            bounded = jnp.arange(P) >= p  # path multipliers are >= 0
+
+            def proj(nu):
+                return jnp.where(live, jnp.where(bounded, jnp.maximum(nu, 0.0), nu), 0.0)
+
+            def resid(nu):
+                un = primal(nu, Bs, lo, hi, kappa, uref)
                 return e + jnp.einsum("kpm,km,k->p", Bs, un - u, dt), un
 
-            def gval(lam):
-                un = primal(lam, Bs, lo, hi, kappa, uref)
-                return dual_value(lam, un, Bs, u, e, kappa, uref)
+            def gval(nu):
+                un = primal(nu, Bs, lo, hi, kappa, uref)
+                return dual_value(nu, un, Bs, u, e, kappa, uref)
 
-            def small(r):
-                return jnp.all(jnp.abs(r) <= 0.1 * tol)
+            def pgrad(nu, r):
+                return jnp.where(live, jnp.where(bounded, jnp.maximum(nu + r, 0.0) - nu, r), 0.0)
 
+            def small(nu, r):
+                return jnp.all(jnp.abs(pgrad(nu, r)) <= 0.1 * tol_d)
+
+            pair = live[:, None] & live[None, :]
             # metric of the damping: the Gram matrix of the sensitivities, scaled like -H
             # (du/dp ~ u_ref / kappa for fuel, 1 / (2 r) for energy); always positive definite
             A = jnp.einsum("kpm,kqm,k->pq", Bs, Bs, dt)
             gain = uref / kappa if fuel else jnp.mean(1.0 / (2.0 * weight))
-            Abar = 0.5 * (A + A.T) * gain
+            dead = jnp.diag(jnp.where(live, 0.0, 1.0))
+            Abar = jnp.where(pair, 0.5 * (A + A.T) * gain, 0.0) + dead
             dA = jnp.sqrt(jnp.abs(jnp.diag(Abar))) + 1e-300
-            Abar_s = Abar / dA[:, None] / dA[None, :] + 1e-12 * jnp.eye(p)
+            Abar_s = Abar / dA[:, None] / dA[None, :] + 1e-12 * jnp.eye(P)
             # first update: start from the unconstrained energy multiplier, scaled so that
             # the largest projected primer is 1.5 (some intervals at full thrust)
-            b = jnp.einsum("kpm,km,k->p", Bs, u, dt)
-            LA = smalllinalg.cholesky(Abar_s) if p <= 12 else jnp.linalg.cholesky(Abar_s)
-            lam_e = (smalllinalg.cholesky_solve(LA, (e - b) / dA) / dA) * gain
+            Bt = Bs[:, :p]
+            At = Abar_s[:p, :p]
+            b = jnp.einsum("kpm,km,k->p", Bt, u, dt)
+            LA = smalllinalg.cholesky(At) if p <= 12 else jnp.linalg.cholesky(At)
+            lam_e = (smalllinalg.cholesky_solve(LA, (e[:p] - b) / dA[:p]) / dA[:p]) * gain
             if fuel:
-                s_e = _norm(jnp.einsum("kpm,p->km", Bs, lam_e))
+                s_e = _norm(jnp.einsum("kpm,p->km", Bt, lam_e))
                 lam_e = lam_e * 1.5 / jnp.maximum(jnp.max(s_e), 1e-300)
             lam_e = jnp.where(jnp.all(jnp.isfinite(lam_e)), lam_e, 0.0)
-            lam0 = jnp.where(jnp.all(lam0 == 0.0), lam_e, lam0)
+            lam0 = jnp.where(jnp.all(nu0[:p] == 0.0), lam_e, nu0[:p])
+            nu0 = proj(jnp.concatenate([lam0, nu0[p:]]))
 
-            r0, _ = resid(lam0)
-            c0 = (jnp.int32(0), lam0, r0, gval(lam0), jnp.float64(1e-6), ~small(r0))
+            r0, _ = resid(nu0)
+            c0 = (jnp.int32(0), nu0, r0, gval(nu0), jnp.float64(1e-6), ~small(nu0, r0))
 
             def cond(c):
                 return (c[0] < opt.dual_iterations) & c[5]
 
             def body(c):
-                it, lam, r, g, delta, _ = c
-                H = jax.jacfwd(lambda lm: resid(lm)[0])(lam)
+                it, nu, r, g, delta, _ = c
+                H = jax.jacfwd(lambda v: resid(v)[0])(nu)
                 M = -0.5 * (H + H.T)
                 Ms = M / dA[:, None] / dA[None, :]
-                Md = Ms + delta * Abar_s
-                L = smalllinalg.cholesky(Md) if p <= 12 else jnp.linalg.cholesky(Md)
+                fixed = ~live | (bounded & (nu <= 0.0) & (r < 0.0))
+                fpair = fixed[:, None] | fixed[None, :]
+                pin = jnp.diag(jnp.where(fixed, 1.0, 0.0))
+                Md = jnp.where(fpair, 0.0, Ms + delta * Abar_s) + pin
+                rhs = jnp.where(fixed, 0.0, r / dA)
+                L = smalllinalg.cholesky(Md) if P <= 12 else jnp.linalg.cholesky(Md)
                 ok_l = jnp.all(jnp.isfinite(L))
-                step = smalllinalg.cholesky_solve(jnp.where(ok_l, L, jnp.eye(p)), r / dA) / dA
-                step = jnp.where(ok_l, step, r / (dA * dA * (1.0 + delta)))
-                slope = r @ step
+                step = smalllinalg.cholesky_solve(jnp.where(ok_l, L, jnp.eye(P)), rhs) / dA
+                step = jnp.where(ok_l, step, rhs / (dA * (1.0 + delta)))
+
+                def accept(a, nu_t, g_t):
+                    return g_t >= g + 1e-4 * (r @ (nu_t - nu))
 
                 def ls_cond(lc):
-                    j, a, gn, _ = lc
-                    return (j < opt.line_search_steps) & ~(gn >= g + 1e-4 * a * slope)
+                    j, a, gn, nt = lc
+                    return (j < opt.line_search_steps) & ~accept(a, nt, gn)
 
                 def ls_body(lc):
                     j, a, _, _ = lc
                     a = 0.5 * a
-                    lam_t = lam + a * step
-                    return j + 1, a, gval(lam_t), lam_t
+                    nu_t = proj(nu + a * step)
+                    return j + 1, a, gval(nu_t), nu_t
 
-                lam1 = lam + step
-                j, a, g1, lam_t = jax.lax.while_loop(
-                    ls_cond, ls_body, (jnp.int32(0), jnp.float64(1.0), gval(lam1), lam1)
+                nu1 = proj(nu + step)
+                j, a, g1, nu_t = jax.lax.while_loop(
+                    ls_cond, ls_body, (jnp.int32(0), jnp.float64(1.0), gval(nu1), nu1)
                 )
-                accepted = (g1 >= g + 1e-4 * a * slope) & jnp.isfinite(g1)
-                lam_n = jnp.where(accepted, lam_t, lam)
-                r_n, _ = resid(lam_n)
+                accepted = accept(a, nu_t, g1) & jnp.isfinite(g1)
+                nu_n = jnp.where(accepted, nu_t, nu)
+                r_n, _ = resid(nu_n)
                 g_n = jnp.where(accepted, g1, g)
                 delta_n = jnp.where(accepted & (j == 0), delta * 0.1, delta * 10.0)
                 delta_n = jnp.clip(delta_n, 1e-10, 1e12)
-                go = ~small(r_n) & jnp.all(jnp.isfinite(lam_n)) & (delta_n < 1e12)
-                return it + 1, lam_n, r_n, g_n, delta_n, go
+                go = ~small(nu_n, r_n) & jnp.all(jnp.isfinite(nu_n)) & (delta_n < 1e12)
+                return it + 1, nu_n, r_n, g_n, delta_n, go
 
-            it, lam, r, _, _, _ = jax.lax.while_loop(cond, body, c0)
-            _, un = resid(lam)
-            feasible = jnp.all(jnp.abs(r) <= tol)
-            return lam, un, feasible, it
+            it, nu, r, _, _, _ = jax.lax.while_loop(cond, body, c0)
+            _, un = resid(nu)
+            feasible = jnp.all(jnp.abs(pgrad(nu, r)) <= tol_d)
+            return nu, un, feasible, it
 
         def kappa_at(i):
             return jnp.maximum(opt.kappa_final, opt.kappa0 * opt.kappa_factor**i)
 
+        def path_ok(xs):
+            if path_fn is None or not enforce:
+                return jnp.bool_(True)
+            cs = path_values(t, xs, params)
+            return jnp.all(jnp.where(interior[:, None], cs >= -ptol[None, :], True))
+
         xs0, e0 = evaluate(u0)
         fin0 = jnp.all(jnp.isfinite(xs0))
         st0 = jnp.where(fin0, CStatus.RUNNING, CStatus.NONFINITE).astype(jnp.int32)
-        carry0 = (jnp.int32(0), u0, xs0, e0, jnp.zeros(p), st0, jnp.int32(0), jnp.bool_(True))
+        mu_full0 = jnp.zeros((N + 1) * q)
+        carry0 = (
+            jnp.int32(0), u0, xs0, e0, jnp.zeros(p), mu_full0, st0, jnp.int32(0), jnp.bool_(True)
+        )  # fmt: skip
 
-        def cond(c):
-            return c[5] == CStatus.RUNNING
+        def select_rows(xs, mu_full):
+            """Working set of the path rows: rows with a multiplier first, then the violated
+            (or active) interior rows, most violated first (relative to ``path_tol``)."""
+            cs = path_values(t, xs, params)  # (N + 1, q)
+            score = jnp.where(interior[:, None], -cs / ptol[None, :], -jnp.inf).ravel()
+            key = jnp.where(mu_full > 0, jnp.inf, jnp.where(score >= 0.0, score, -jnp.inf))
+            vals, idx = jax.lax.top_k(key, R)
+            live = vals > -jnp.inf
+            node, comp = idx // q, idx % q
+            gx = jax.vmap(
+                lambda n_, c_: jax.grad(lambda xx: path_fn(t[n_], xx, params)[c_])(xs[n_])
+            )(node, comp)
+            c_sel = cs[node, comp]
+            return idx, node, comp, live, jnp.where(live[:, None], gx, 0.0), c_sel
 
         def body(c):
-            it, u, xs, e, lam, _, nd, prev_ok = c
+            it, u, xs, e, lam, mu_full, _, nd, prev_ok = c
             lo, hi = bounds_of(t, xs, params, N)
             uref = jnp.max(jnp.where(jnp.isfinite(hi), hi, 0.0))
             uref = jnp.where(uref > 0, uref, 1.0)
             kappa = kappa_at(it.astype(jnp.float64))
-            Bs = sensitivities(prob, t, xs, u, params, opt.unroll)
-            lam_n, u_new, feas, nit = dual_solve(lam, Bs, u, e, lo, hi, kappa, uref)
+
+            def plain(_):
+                Bs = _stacked_sensitivities(
+                    prob, t, xs, u, params, jnp.zeros((0, xs.shape[1])), jnp.zeros(0, int),
+                    opt.unroll,
+                )  # fmt: skip
+                ones = jnp.ones(p, dtype=bool)
+                lam_n, u_new, feas, nit = dual_solve(lam, Bs, u, e, lo, hi, kappa, uref, tol, ones)
+                return lam_n, jnp.zeros(R), u_new, feas, nit
+
+            if R > 0:
+                idx, node, comp, live_r, gx, c_sel = select_rows(xs, mu_full)
+
+                def with_rows(_):
+                    B = _stacked_sensitivities(prob, t, xs, u, params, gx, node, opt.unroll)
+                    Bs = jnp.concatenate([B[:, :p], -B[:, p:]], axis=1)
+                    e_d = jnp.concatenate([e, -jnp.where(live_r, c_sel, 0.0)])
+                    tol_d = jnp.concatenate([tol, ptol[comp]])
+                    live = jnp.concatenate([jnp.ones(p, dtype=bool), live_r])
+                    nu0 = jnp.concatenate([lam, jnp.where(live_r, mu_full[idx], 0.0)])
+                    nu_n, u_new, feas, nit = dual_solve(
+                        nu0, Bs, u, e_d, lo, hi, kappa, uref, tol_d, live
+                    )
+                    return nu_n[:p], nu_n[p:], u_new, feas, nit
+
+                # the plain p x p dual while no path row is violated or has a multiplier
+                lam_n, mu_sel, u_new, feas, nit = jax.lax.cond(
+                    jnp.any(live_r), with_rows, plain, None
+                )
+                mu_n = jnp.zeros_like(mu_full).at[idx].add(jnp.where(live_r, mu_sel, 0.0))
+            else:
+                lam_n, _, u_new, feas, nit = plain(None)
+                mu_n = mu_full
             du = jnp.max(jnp.abs(u_new - u))
             small = du <= opt.control_rtol * jnp.max(jnp.abs(u_new)) + opt.control_atol
             xs_n, e_n = evaluate(u_new)
             finite = jnp.all(jnp.isfinite(xs_n)) & jnp.all(jnp.isfinite(u_new))
             it_n = it + 1
             at_final = kappa <= opt.kappa_final * (1 + 1e-12)
-            conv = finite & feas & small & at_final & jnp.all(jnp.abs(e_n) <= tol)
+            conv = finite & feas & small & at_final & jnp.all(jnp.abs(e_n) <= tol) & path_ok(xs_n)
             infeasible = ~feas & ~prev_ok
             status = jnp.where(
                 ~finite,
@@ -455,12 +620,16 @@ def make_constrained_solve(
                 jnp.where(keep, xs_n, xs),
                 jnp.where(keep, e_n, e),
                 jnp.where(keep & feas, lam_n, lam),
+                jnp.where(keep & feas, mu_n, mu_full),
                 status,
                 nd + nit,
                 feas,
             )
 
-        it, u, xs, e, lam, status, nd, _ = jax.lax.while_loop(cond, body, carry0)
+        def cond(c):
+            return c[6] == CStatus.RUNNING
+
+        it, u, xs, e, lam, _, status, nd, _ = jax.lax.while_loop(cond, body, carry0)
         lo, hi = bounds_of(t, xs, params, N)
         nu = _norm(u)
         bviol = jnp.stack([jnp.max(jnp.maximum(lo - nu, 0.0)), jnp.max(jnp.maximum(nu - hi, 0.0))])
@@ -470,10 +639,10 @@ def make_constrained_solve(
             cosang = jnp.clip((u @ jnp.asarray(axis)) / jnp.where(nu > 0, nu, 1.0), -1.0, 1.0)
             ang = jnp.where(nu > 0, jnp.arccos(cosang), 0.0)
             pviol = jnp.max(jnp.maximum(ang - jnp.arccos(jnp.clip(cosp, -1.0, 1.0)), 0.0))
-        if cproblem.path_constraints is None:
+        if path_fn is None:
             path = jnp.zeros((0,))
         else:
-            cs = jax.vmap(lambda tk, xk: cproblem.path_constraints(tk, xk, params))(t, xs)
+            cs = path_values(t, xs, params)
             path = jnp.max(jnp.maximum(-cs, 0.0), axis=0)
         return CResult(
             t=t,
@@ -525,8 +694,8 @@ def make_free_time_solve(
 
     Signature::
 
-        solve(t0, t_low, t_high, x0, y_target, weight, params, tol, cos_pointing, u_hover)
-            -> FreeTimeResult
+        solve(t0, t_low, t_high, x0, y_target, weight, params, tol, cos_pointing, u_hover,
+              path_tol=None) -> FreeTimeResult
 
     on a uniform grid of ``steps`` intervals from ``t0`` to ``t0 + t_f``, ``t_f`` searched in
     ``[t_low, t_high]``; ``u_hover`` (m,) is the constant initial control guess of every
@@ -538,15 +707,17 @@ def make_free_time_solve(
     N = int(steps)
     S = int(scan)
 
-    def one(tf, t0, x0, y_target, weight, params, tol, cosp, u_hover):
+    def one(tf, t0, x0, y_target, weight, params, tol, cosp, u_hover, path_tol):
         t = t0 + jnp.linspace(0.0, 1.0, N + 1) * tf
         ug = jnp.broadcast_to(u_hover, (N, u_hover.shape[0]))
-        res = solve(t, x0, ug, y_target, jnp.full(N, weight), params, tol, cosp)
+        res = solve(t, x0, ug, y_target, jnp.full(N, weight), params, tol, cosp, path_tol)
         c = jnp.where(res.status == CStatus.CONVERGED, res.cost, jnp.inf)
         return c, res
 
-    def fn(t0, t_low, t_high, x0, y_target, weight, params, tol, cos_pointing, u_hover):
-        args = (t0, x0, y_target, weight, params, tol, cos_pointing, u_hover)
+    def fn(
+        t0, t_low, t_high, x0, y_target, weight, params, tol, cos_pointing, u_hover, path_tol=None
+    ):
+        args = (t0, x0, y_target, weight, params, tol, cos_pointing, u_hover, path_tol)
 
         def batch(grid):
             # sequential inside the jitted search: under vmap on CPU every lane pays for the

@@ -81,6 +81,7 @@ class DescentCase:
             pointing_limit_deg=self.pointing_limit_deg,
             max_speed_mps=self.max_speed_mps,
             dry_mass_kg=self.dry_mass_kg,
+            site_m=self.site_m,
         )
 
 

@@ -8,10 +8,12 @@ control = thrust acceleration ``a``, terminal output ``(r, v)`` at cut-off) hand
   mass of the rollout at the start of each interval (``T_min > 0``: the engine cannot be
   throttled off);
 * a pointing cone: thrust within ``pointing_limit_deg`` of the local vertical ``+z``;
-* path constraints at every node, reported (see the solver's docstring: not enforced by the
-  update; a plan that breaks one by more than 0.5 % of its scale is reported ``infeasible``):
-  altitude above the site ``z - z_site >= 0``, glide slope
-  ``z - z_site >= tan(gamma) |r_h - site_h|`` [m below the cone], speed ``|v| <= V_max``;
+* path constraints at every node, enforced by the solver at the interior nodes (working set of
+  linearised rows, see "Path constraints" in :mod:`softlanding.gmpsp.constrained`) to
+  ``position_tol_m`` / ``velocity_tol_mps``: altitude above the site ``z - z_site >= 0``,
+  glide slope ``z - z_site >= tan(gamma) |r_h - site_h|`` [m below the cone; the apex is the
+  site, not the cut-off point above it], speed ``|v| <= V_max``. As a last guard, a converged
+  plan that still breaks one by more than 0.5 % of its scale is reported ``infeasible``;
 * the propellant: the plan may not burn more than ``m_0 - m_dry``. For the fuel objective
   this is exact: the fuel-optimal plan uses the least propellant of any plan, so if it needs
   more than is carried no plan exists (``infeasible``). For the energy objective it is a check.
@@ -22,8 +24,9 @@ the landed mass (``int |T| dt = Isp g0 (m_0 - m_N)``). ``"energy"`` is the repor
 with ``R = I`` (the vertical-touchdown weight law is not used with constraints).
 
 Infeasible inputs give the status ``"infeasible"`` and a one-line ``message`` naming the binding
-quantity, found by relaxing one limit at a time (maximum thrust x100, minimum thrust 0, pointing
-cone off) and re-solving.
+quantity, found by relaxing one limit at a time and re-solving: glide slope off, speed limit
+off, minimum thrust 0, pointing cone off, maximum thrust x100 (in that order; the first
+relaxation that makes the problem feasible is named).
 """
 
 from __future__ import annotations
@@ -192,17 +195,23 @@ def solve_descent(
     u_hover = np.array([0.0, 0.0, g_hover])
     cp = descent_problem(objective)
 
-    def dparams(tmin: float, tmax: float) -> DescentParams:
+    def dparams(tmin: float, tmax: float, glide: bool, speed: bool) -> DescentParams:
         return DescentParams(
             lander=LanderParams(*(np.float64(v) for v in params)),
             thrust_min_N=np.float64(tmin),
             thrust_max_N=np.float64(tmax),
             site_m=site,
             tan_glide=np.float64(
-                0.0 if glide_slope_deg is None else math.tan(math.radians(glide_slope_deg))
+                0.0
+                if glide_slope_deg is None or not glide
+                else math.tan(math.radians(glide_slope_deg))
             ),
-            max_speed_mps=np.float64(np.inf if max_speed_mps is None else max_speed_mps),
+            max_speed_mps=np.float64(
+                np.inf if max_speed_mps is None or not speed else max_speed_mps
+            ),
         )
+
+    path_tol = np.array([position_tol_m, position_tol_m, velocity_tol_mps])
 
     if free:
         bracket = t_bracket_s or flight_time_bracket(
@@ -210,10 +219,10 @@ def solve_descent(
         )
         fn = jitted_free_time(cp, options, N, int(scan), int(refinements))
 
-        def run(tmin: float, tmax: float, c: float):
+        def run(tmin: float, tmax: float, c: float, glide: bool = True, speed: bool = True):
             out = fn(np.float64(t0), np.float64(bracket[0]), np.float64(bracket[1]), x0,
-                     y_target, np.float64(1.0), dparams(tmin, tmax), tol, np.float64(c),
-                     u_hover)  # fmt: skip
+                     y_target, np.float64(1.0), dparams(tmin, tmax, glide, speed), tol,
+                     np.float64(c), u_hover, path_tol)  # fmt: skip
             out = jax.device_get(out)
             return out.result, out
 
@@ -222,9 +231,10 @@ def solve_descent(
         t_grid = t0 + np.linspace(0.0, 1.0, N + 1) * float(flight_time_s)
         u_guess = np.tile(u_hover, (N, 1))
 
-        def run(tmin: float, tmax: float, c: float):
-            res = fn1(t_grid, x0, u_guess, y_target, np.ones(N), dparams(tmin, tmax), tol,
-                      np.float64(c))  # fmt: skip
+        def run(tmin: float, tmax: float, c: float, glide: bool = True, speed: bool = True):
+            res = fn1(t_grid, x0, u_guess, y_target, np.ones(N),
+                      dparams(tmin, tmax, glide, speed), tol, np.float64(c),
+                      path_tol)  # fmt: skip
             return jax.device_get(res), None
 
     res, extra = run(thrust_min_N, thrust_max_N, cosp)
@@ -278,7 +288,8 @@ def solve_descent(
             status, message = "infeasible", problems[0]
     elif status == "infeasible" and diagnose:
         message = _diagnose(run, thrust_min_N, thrust_max_N, cosp, pointing_limit_deg,
-                            flight_time_s, t_bracket_s if free else None)  # fmt: skip
+                            glide_slope_deg, max_speed_mps, flight_time_s,
+                            bracket if free else None)  # fmt: skip
     else:
         message = f"the solve ended with status {status}"
     window = None
@@ -307,8 +318,13 @@ def solve_descent(
     )
 
 
-def _diagnose(run, tmin, tmax, cosp, pointing_deg, flight_time_s, bracket) -> str:
-    """One-line message naming the binding quantity of an infeasible problem."""
+def _diagnose(
+    run, tmin, tmax, cosp, pointing_deg, glide_deg, speed_max, flight_time_s, bracket
+) -> str:
+    """One-line message naming the binding quantity of an infeasible problem: the first limit
+    whose relaxation alone makes the problem feasible, path limits first (glide slope off,
+    speed limit off), then the engine (minimum thrust 0, pointing cone off, maximum thrust
+    x100: more thrust eventually lands any state, so it is asked last)."""
     where = (
         f"guidance.flight_time_s = {flight_time_s:g} s"
         if not isinstance(flight_time_s, str)
@@ -316,13 +332,17 @@ def _diagnose(run, tmin, tmax, cosp, pointing_deg, flight_time_s, bracket) -> st
         + (f" [{bracket[0]:g}, {bracket[1]:g}] s" if bracket else "")
     )
 
-    def ok(a, b, c) -> bool:
-        return int(run(a, b, c)[0].status) == CStatus.CONVERGED
+    def ok(a, b, c, glide=True, speed=True) -> bool:
+        return int(run(a, b, c, glide, speed)[0].status) == CStatus.CONVERGED
 
-    if ok(tmin, 100.0 * tmax, cosp):
-        return f"vehicle.max_thrust_N = {tmax:g} N is too low to land in {where}"
+    if glide_deg is not None and ok(tmin, tmax, cosp, glide=False):
+        return f"guidance.glide_slope_deg = {glide_deg:g} deg is too steep to land in {where}"
+    if speed_max is not None and ok(tmin, tmax, cosp, speed=False):
+        return f"guidance.max_speed_mps = {speed_max:g} m/s is too low to land in {where}"
     if tmin > 0 and ok(0.0, tmax, cosp):
         return f"vehicle.min_thrust_N = {tmin:g} N is too high to land in {where}"
     if pointing_deg is not None and ok(tmin, tmax, -1.0):
         return f"guidance.pointing_limit_deg = {pointing_deg:g} deg is too tight to land in {where}"
-    return f"no plan lands in {where} within the thrust and pointing limits"
+    if ok(tmin, 100.0 * tmax, cosp):
+        return f"vehicle.max_thrust_N = {tmax:g} N is too low to land in {where}"
+    return f"no plan lands in {where} within the thrust, pointing and path limits"
