@@ -98,9 +98,13 @@ linearised constraint met to ``path_tol``.
 Shapes are static under ``jit``, so the rows form a *working set* of ``COptions.path_rows``
 rows (default 48), re-chosen at every outer iteration from the current rollout: rows that
 carry a multiplier first, then the violated rows, most violated first (relative to
-``path_tol``). While no row is violated or carries a multiplier, the ``p x p`` dual of the
-unconstrained update runs instead (``lax.cond``), so inactive path constraints cost one
-evaluation per outer iteration. A constraint that is active at more than ``path_rows`` nodes
+``path_tol``). The outer loop runs in two phases: the plain ``p x p`` dual while every
+iterate keeps every path constraint (inactive path constraints then cost one evaluation per
+outer iteration), and the dual with the working set from the first iterate that breaks one
+(or touches it) to the end. (A ``lax.cond`` choosing the dual per iteration cost about 1 ms
+per solve on XLA CPU even when never taken; two loops in sequence cost nothing.) A ``p + R``
+dual costs ``O(N m (p + R)^2)`` per Newton step, about ten times the plain one at
+``R = 48``. A constraint that is active at more than ``path_rows`` nodes
 cannot be held by the working set: the solve then ends ``MAX_ITERATIONS`` (not a solution),
 and a larger ``path_rows`` is needed. The terminal node is not in the working set (the
 terminal output fixes its state in the problems this is for; its value is still reported in
@@ -136,6 +140,7 @@ from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import jax.scipy.linalg
 import numpy as np
 
 from softlanding.core import smalllinalg
@@ -407,12 +412,30 @@ def make_constrained_solve(
             xs = rollout(prob, t, x0, u, params, opt.unroll)
             return xs, prob.output(xs[-1], params) - y_target
 
-        def primal(nu, Bs, lo, hi, kappa, uref):
-            qv = -jnp.einsum("kpm,p->km", Bs, nu)
+        def pointwise(qv, lo, hi, w, kappa, uref):
+            """Minimiser ``u_k`` (rows) of ``l(u) - q_k . u`` over the set, ``q = -p``."""
             d, s = _direction(qv, axis, cosp)
-            rho = uref * (s - 1.0) / kappa if fuel else s / (2.0 * weight)
+            rho = uref * (s - 1.0) / kappa if fuel else s / (2.0 * w)
             rho = jnp.clip(rho, lo, hi)
             return rho[:, None] * d
+
+        def primal(nu, Bs, lo, hi, kappa, uref):
+            qv = -jnp.einsum("kpm,p->km", Bs, nu)
+            return pointwise(qv, lo, hi, weight, kappa, uref)
+
+        def neg_hessian(nu, Bs, lo, hi, kappa, uref):
+            """``-d grad g / d nu = sum_k dt_k Bs_k (du_k/dq_k) Bs_k^T`` (``q_k = -Bs_k^T nu``):
+            the pointwise Jacobians by forward-mode autodiff (m tangents per node), then one
+            matrix product, instead of pushing ``p`` tangents through the whole residual."""
+            qv = -jnp.einsum("kpm,p->km", Bs, nu)
+
+            def one(qk, lk, hk, wk):
+                f = lambda z: pointwise(z[None, :], lk, hk, wk, kappa, uref)[0]  # noqa: E731
+                return jax.jacfwd(f)(qk)
+
+            J = jax.vmap(one)(qv, lo, hi, weight)  # (N, m, m): du_k / dq_k
+            BJ = jnp.einsum("kpm,kmn->kpn", Bs, J * dt[:, None, None])
+            return jnp.einsum("kpn,kqn->pq", BJ, Bs)
 
         def dual_value(nu, u_new, Bs, u, e, kappa, uref):
             nu_ = _norm(u_new)
@@ -477,8 +500,8 @@ def make_constrained_solve(
 
             def body(c):
                 it, nu, r, g, delta, _ = c
-                H = jax.jacfwd(lambda v: resid(v)[0])(nu)
-                M = -0.5 * (H + H.T)
+                M = neg_hessian(nu, Bs, lo, hi, kappa, uref)
+                M = 0.5 * (M + M.T)
                 Ms = M / dA[:, None] / dA[None, :]
                 fixed = ~live | (bounded & (nu <= 0.0) & (r < 0.0))
                 fpair = fixed[:, None] | fixed[None, :]
@@ -487,11 +510,19 @@ def make_constrained_solve(
                 rhs = jnp.where(fixed, 0.0, r / dA)
                 L = smalllinalg.cholesky(Md) if P <= 12 else jnp.linalg.cholesky(Md)
                 ok_l = jnp.all(jnp.isfinite(L))
-                step = smalllinalg.cholesky_solve(jnp.where(ok_l, L, jnp.eye(P)), rhs) / dA
+                Lc = jnp.where(ok_l, L, jnp.eye(P))
+                if P <= 12:
+                    step = smalllinalg.cholesky_solve(Lc, rhs) / dA
+                else:  # unrolled substitution grows as P^2 ops: LAPACK's is cheaper here
+                    step = jax.scipy.linalg.cho_solve((Lc, True), rhs) / dA
                 step = jnp.where(ok_l, step, rhs / (dA * (1.0 + delta)))
 
                 def accept(a, nu_t, g_t):
-                    return g_t >= g + 1e-4 * (r @ (nu_t - nu))
+                    # Armijo on g, blind below g's rounding: near the optimum the predicted
+                    # increase is ~1e-16 |g| and a test without the allowance rejects sound
+                    # Newton steps on rounding noise (seen as 150-step stalls)
+                    fuzz = 1e-13 * (1.0 + jnp.abs(g))
+                    return g_t >= g + 1e-4 * (r @ (nu_t - nu)) - fuzz
 
                 def ls_cond(lc):
                     j, a, gn, nt = lc
@@ -547,32 +578,26 @@ def make_constrained_solve(
             vals, idx = jax.lax.top_k(key, R)
             live = vals > -jnp.inf
             node, comp = idx // q, idx % q
+            return idx, node, comp, live, cs[node, comp]
+
+        def row_gradients(xs, node, comp, live):
             gx = jax.vmap(
                 lambda n_, c_: jax.grad(lambda xx: path_fn(t[n_], xx, params)[c_])(xs[n_])
             )(node, comp)
-            c_sel = cs[node, comp]
-            return idx, node, comp, live, jnp.where(live[:, None], gx, 0.0), c_sel
+            return jnp.where(live[:, None], gx, 0.0)
 
-        def body(c):
-            it, u, xs, e, lam, mu_full, _, nd, prev_ok = c
-            lo, hi = bounds_of(t, xs, params, N)
-            uref = jnp.max(jnp.where(jnp.isfinite(hi), hi, 0.0))
-            uref = jnp.where(uref > 0, uref, 1.0)
-            kappa = kappa_at(it.astype(jnp.float64))
+        def make_body(rows: bool):
+            """Outer iteration; ``rows``: with the path rows in the dual (static)."""
 
-            def plain(_):
-                Bs = _stacked_sensitivities(
-                    prob, t, xs, u, params, jnp.zeros((0, xs.shape[1])), jnp.zeros(0, int),
-                    opt.unroll,
-                )  # fmt: skip
-                ones = jnp.ones(p, dtype=bool)
-                lam_n, u_new, feas, nit = dual_solve(lam, Bs, u, e, lo, hi, kappa, uref, tol, ones)
-                return lam_n, jnp.zeros(R), u_new, feas, nit
-
-            if R > 0:
-                idx, node, comp, live_r, gx, c_sel = select_rows(xs, mu_full)
-
-                def with_rows(_):
+            def body(c):
+                it, u, xs, e, lam, mu_full, _, nd, prev_ok = c
+                lo, hi = bounds_of(t, xs, params, N)
+                uref = jnp.max(jnp.where(jnp.isfinite(hi), hi, 0.0))
+                uref = jnp.where(uref > 0, uref, 1.0)
+                kappa = kappa_at(it.astype(jnp.float64))
+                if rows:
+                    idx, node, comp, live_r, c_sel = select_rows(xs, mu_full)
+                    gx = row_gradients(xs, node, comp, live_r)
                     B = _stacked_sensitivities(prob, t, xs, u, params, gx, node, opt.unroll)
                     Bs = jnp.concatenate([B[:, :p], -B[:, p:]], axis=1)
                     e_d = jnp.concatenate([e, -jnp.where(live_r, c_sel, 0.0)])
@@ -582,54 +607,74 @@ def make_constrained_solve(
                     nu_n, u_new, feas, nit = dual_solve(
                         nu0, Bs, u, e_d, lo, hi, kappa, uref, tol_d, live
                     )
-                    return nu_n[:p], nu_n[p:], u_new, feas, nit
-
-                # the plain p x p dual while no path row is violated or has a multiplier
-                lam_n, mu_sel, u_new, feas, nit = jax.lax.cond(
-                    jnp.any(live_r), with_rows, plain, None
-                )
-                mu_n = jnp.zeros_like(mu_full).at[idx].add(jnp.where(live_r, mu_sel, 0.0))
-            else:
-                lam_n, _, u_new, feas, nit = plain(None)
-                mu_n = mu_full
-            du = jnp.max(jnp.abs(u_new - u))
-            small = du <= opt.control_rtol * jnp.max(jnp.abs(u_new)) + opt.control_atol
-            xs_n, e_n = evaluate(u_new)
-            finite = jnp.all(jnp.isfinite(xs_n)) & jnp.all(jnp.isfinite(u_new))
-            it_n = it + 1
-            at_final = kappa <= opt.kappa_final * (1 + 1e-12)
-            conv = finite & feas & small & at_final & jnp.all(jnp.abs(e_n) <= tol) & path_ok(xs_n)
-            infeasible = ~feas & ~prev_ok
-            status = jnp.where(
-                ~finite,
-                CStatus.NONFINITE,
-                jnp.where(
-                    conv,
-                    CStatus.CONVERGED,
+                    lam_n = nu_n[:p]
+                    mu_n = jnp.zeros_like(mu_full).at[idx].add(jnp.where(live_r, nu_n[p:], 0.0))
+                else:
+                    Bs = _stacked_sensitivities(
+                        prob, t, xs, u, params, jnp.zeros((0, xs.shape[1])), jnp.zeros(0, int),
+                        opt.unroll,
+                    )  # fmt: skip
+                    ones = jnp.ones(p, dtype=bool)
+                    lam_n, u_new, feas, nit = dual_solve(
+                        lam, Bs, u, e, lo, hi, kappa, uref, tol, ones
+                    )
+                    mu_n = mu_full
+                du = jnp.max(jnp.abs(u_new - u))
+                small = du <= opt.control_rtol * jnp.max(jnp.abs(u_new)) + opt.control_atol
+                xs_n, e_n = evaluate(u_new)
+                finite = jnp.all(jnp.isfinite(xs_n)) & jnp.all(jnp.isfinite(u_new))
+                it_n = it + 1
+                at_final = kappa <= opt.kappa_final * (1 + 1e-12)
+                conv = finite & feas & small & at_final & jnp.all(jnp.abs(e_n) <= tol)
+                conv = conv & path_ok(xs_n)
+                infeasible = ~feas & ~prev_ok
+                status = jnp.where(
+                    ~finite,
+                    CStatus.NONFINITE,
                     jnp.where(
-                        infeasible,
-                        CStatus.INFEASIBLE,
-                        jnp.where(it_n >= K, CStatus.MAX_ITERATIONS, CStatus.RUNNING),
+                        conv,
+                        CStatus.CONVERGED,
+                        jnp.where(
+                            infeasible,
+                            CStatus.INFEASIBLE,
+                            jnp.where(it_n >= K, CStatus.MAX_ITERATIONS, CStatus.RUNNING),
+                        ),
                     ),
-                ),
-            ).astype(jnp.int32)
-            keep = finite
-            return (
-                it_n,
-                jnp.where(keep, u_new, u),
-                jnp.where(keep, xs_n, xs),
-                jnp.where(keep, e_n, e),
-                jnp.where(keep & feas, lam_n, lam),
-                jnp.where(keep & feas, mu_n, mu_full),
-                status,
-                nd + nit,
-                feas,
-            )
+                ).astype(jnp.int32)
+                keep = finite
+                return (
+                    it_n,
+                    jnp.where(keep, u_new, u),
+                    jnp.where(keep, xs_n, xs),
+                    jnp.where(keep, e_n, e),
+                    jnp.where(keep & feas, lam_n, lam),
+                    jnp.where(keep & feas, mu_n, mu_full),
+                    status,
+                    nd + nit,
+                    feas,
+                )
 
-        def cond(c):
+            return body
+
+        def running(c):
             return c[6] == CStatus.RUNNING
 
-        it, u, xs, e, lam, _, status, nd, _ = jax.lax.while_loop(cond, body, carry0)
+        def running_clear(c):
+            # phase 1 goes on while no interior path row is violated (or exactly active)
+            if R == 0:
+                return running(c)
+            cs = path_values(t, c[2], params)
+            hit = jnp.any(interior[:, None] & (cs <= 0.0))
+            return running(c) & ~hit
+
+        # Phase 1, the plain p x p dual, while the iterates keep every path constraint; phase 2,
+        # with the path rows, from the first iterate that breaks one (not entered otherwise).
+        # Two loops in sequence rather than a lax.cond per iteration: a conditional around
+        # the dual's while loop cost about 1 ms per solve on XLA CPU even when never taken.
+        carry = jax.lax.while_loop(running_clear, make_body(False), carry0)
+        if R > 0:
+            carry = jax.lax.while_loop(running, make_body(True), carry)
+        it, u, xs, e, lam, _, status, nd, _ = carry
         lo, hi = bounds_of(t, xs, params, N)
         nu = _norm(u)
         bviol = jnp.stack([jnp.max(jnp.maximum(lo - nu, 0.0)), jnp.max(jnp.maximum(nu - hi, 0.0))])
