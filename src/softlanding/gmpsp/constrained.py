@@ -492,8 +492,18 @@ def make_constrained_solve(
             lam0 = jnp.where(jnp.all(nu0[:p] == 0.0), lam_e, nu0[:p])
             nu0 = proj(jnp.concatenate([lam0, nu0[p:]]))
 
+            # weak duality: g(nu) <= cost of any feasible plan of (P) <= the cost of the
+            # most expensive plan of the set, U; a dual value above U certifies (P) infeasible
+            # (g is then unbounded above) and ends the dual at once instead of at its cap
+            if fuel:
+                ub = jnp.sum(dt * (hi + 0.5 * kappa * hi**2 / uref))
+            else:
+                ub = jnp.sum(dt * weight * hi**2)
+            ub = ub + 1e-9 * jnp.abs(ub)
+
             r0, _ = resid(nu0)
-            c0 = (jnp.int32(0), nu0, r0, gval(nu0), jnp.float64(1e-6), ~small(nu0, r0))
+            g0 = gval(nu0)
+            c0 = (jnp.int32(0), nu0, r0, g0, jnp.float64(1e-6), ~small(nu0, r0) & ~(g0 > ub))
 
             def cond(c):
                 return (c[0] < opt.dual_iterations) & c[5]
@@ -545,11 +555,12 @@ def make_constrained_solve(
                 delta_n = jnp.where(accepted & (j == 0), delta * 0.1, delta * 10.0)
                 delta_n = jnp.clip(delta_n, 1e-10, 1e12)
                 go = ~small(nu_n, r_n) & jnp.all(jnp.isfinite(nu_n)) & (delta_n < 1e12)
+                go = go & ~(g_n > ub)
                 return it + 1, nu_n, r_n, g_n, delta_n, go
 
-            it, nu, r, _, _, _ = jax.lax.while_loop(cond, body, c0)
+            it, nu, r, g, _, _ = jax.lax.while_loop(cond, body, c0)
             _, un = resid(nu)
-            feasible = jnp.all(jnp.abs(pgrad(nu, r)) <= tol_d)
+            feasible = jnp.all(jnp.abs(pgrad(nu, r)) <= tol_d) & ~(g > ub)
             return nu, un, feasible, it
 
         def kappa_at(i):
