@@ -55,7 +55,11 @@ Newton's method stalls, so the objective is smoothed to
 ``rho = clip(u_ref (s - 1) / kappa, lo, hi)`` is continuous in ``lambda``, and ``kappa`` is
 driven from ``kappa_0`` to ``kappa_final`` over the outer iterations (a homotopy from a
 near-energy to the fuel problem, as in Bertrand & Epenoy 2002, "New smoothing techniques for
-solving bang-bang optimal control problems", Optim. Control Appl. Meth. 23). The smoothing
+solving bang-bang optimal control problems", Optim. Control Appl. Meth. 23): multiplied by
+``kappa_factor`` (0.01: levels 1, 1e-2, 1e-4) per outer iteration, and by the slower
+``kappa_factor_path`` (0.1) once path rows are in the dual (phase 2 below), where changing the
+smoothing and the active set at once cost about twice the dual Newton steps in
+``benchmarks/profile_descent.py``. The smoothing
 adds at most ``kappa_final / 2`` of relative fuel (``|u| <= u_ref``), 5e-5 by default. For
 the energy objective ``rho = clip(s / (2 r_k), lo, hi)``; without bounds and cone this is the
 unconstrained update ``u_k = -R_k^{-1} Bs_k^T lambda`` up to the factor 2 in ``lambda``.
@@ -65,11 +69,17 @@ error of the minimiser, and its Jacobian ``H = sum_k Bs_k (du_k/dp_k) Bs_k^T dt_
 negative semi-definite (``u_k(p)`` is the gradient of the concave ``min_u [l + p.u]``). The
 ``p x p`` dual is maximised by damped Newton steps ``(-H + delta D) dlambda = grad g`` (``D``
 the diagonal of ``-H``, ``delta`` grows when a step fails), with a backtracking line search on
-``g``; ``H`` comes from forward-mode autodiff of ``grad g`` (``p`` directions, cheap: the
-minimiser is pointwise). This is the "small dense QP" of the issue: a ``p x p`` system per
-Newton step whatever ``N``. The dual solution gives the primal minimiser of (P) when the
-dual optimum is attained; when (P) is infeasible ``g`` is unbounded above, ``grad g`` stays away
-from zero and the dual iterations end with the linearised terminal constraint unmet.
+``g`` (Armijo, with an allowance of ``1e-13 |g|`` for rounding: without it, sound Newton
+steps near the optimum were rejected on noise and the dual stalled at its cap); ``-H`` is
+assembled as ``sum_k dt_k Bs_k J_k Bs_k^T`` with the pointwise Jacobians ``J_k = du_k/dq_k``
+from forward-mode autodiff (``m`` directions per node). This is the "small dense QP" of the
+issue: a ``p x p`` system per Newton step whatever ``N``. The dual solution gives the primal
+minimiser of (P) when the dual optimum is attained; when (P) is infeasible ``g`` is unbounded
+above. Weak duality gives a certificate: every plan of the set costs at most
+``U = sum_k dt_k max_{u in U_k} l(u)`` (``hi + kappa hi^2 / (2 u_ref)`` per unit time for
+fuel, ``r_k hi^2`` for energy), so ``g(lambda) <= U`` whenever (P) is feasible, and a dual
+value above ``U`` proves it infeasible and ends the dual at once (otherwise it would run to its
+iteration cap).
 
 Outer loop: the update is repeated from the rollout of the new control (bounds, ``Bs`` and
 ``e`` re-evaluated), warm-starting ``lambda``, as in the unconstrained solver. The solve is
@@ -210,7 +220,8 @@ class COptions:
     line_search_steps: int = 12
     kappa0: float = 1.0
     kappa_final: float = 1e-4
-    kappa_factor: float = 0.1
+    kappa_factor: float = 0.01
+    kappa_factor_path: float = 0.1
     control_rtol: float = 1e-4
     control_atol: float = 1e-9
     unroll: int = 1
@@ -226,8 +237,9 @@ class COptions:
             raise ValueError(f"path_rows must be an integer >= 0 (got {v!r})")
         if not 0 < self.kappa_final <= self.kappa0:
             raise ValueError("need 0 < kappa_final <= kappa0")
-        if not 0 < self.kappa_factor < 1:
-            raise ValueError("kappa_factor must be in (0, 1)")
+        for name in ("kappa_factor", "kappa_factor_path"):
+            if not 0 < getattr(self, name) < 1:
+                raise ValueError(f"{name} must be in (0, 1)")
 
 
 class CResult(NamedTuple):
@@ -563,9 +575,6 @@ def make_constrained_solve(
             feasible = jnp.all(jnp.abs(pgrad(nu, r)) <= tol_d) & ~(g > ub)
             return nu, un, feasible, it
 
-        def kappa_at(i):
-            return jnp.maximum(opt.kappa_final, opt.kappa0 * opt.kappa_factor**i)
-
         def path_ok(xs):
             if path_fn is None or not enforce:
                 return jnp.bool_(True)
@@ -577,7 +586,8 @@ def make_constrained_solve(
         st0 = jnp.where(fin0, CStatus.RUNNING, CStatus.NONFINITE).astype(jnp.int32)
         mu_full0 = jnp.zeros((N + 1) * q)
         carry0 = (
-            jnp.int32(0), u0, xs0, e0, jnp.zeros(p), mu_full0, st0, jnp.int32(0), jnp.bool_(True)
+            jnp.int32(0), u0, xs0, e0, jnp.zeros(p), mu_full0, st0, jnp.int32(0), jnp.bool_(True),
+            jnp.float64(opt.kappa0),
         )  # fmt: skip
 
         def select_rows(xs, mu_full):
@@ -601,11 +611,10 @@ def make_constrained_solve(
             """Outer iteration; ``rows``: with the path rows in the dual (static)."""
 
             def body(c):
-                it, u, xs, e, lam, mu_full, _, nd, prev_ok = c
+                it, u, xs, e, lam, mu_full, _, nd, prev_ok, kappa = c
                 lo, hi = bounds_of(t, xs, params, N)
                 uref = jnp.max(jnp.where(jnp.isfinite(hi), hi, 0.0))
                 uref = jnp.where(uref > 0, uref, 1.0)
-                kappa = kappa_at(it.astype(jnp.float64))
                 if rows:
                     idx, node, comp, live_r, c_sel = select_rows(xs, mu_full)
                     gx = row_gradients(xs, node, comp, live_r)
@@ -663,8 +672,10 @@ def make_constrained_solve(
                     status,
                     nd + nit,
                     feas,
+                    jnp.maximum(opt.kappa_final, kappa * factor),
                 )
 
+            factor = opt.kappa_factor_path if rows else opt.kappa_factor
             return body
 
         def running(c):
@@ -685,7 +696,7 @@ def make_constrained_solve(
         carry = jax.lax.while_loop(running_clear, make_body(False), carry0)
         if R > 0:
             carry = jax.lax.while_loop(running, make_body(True), carry)
-        it, u, xs, e, lam, _, status, nd, _ = carry
+        it, u, xs, e, lam, _, status, nd, _, _ = carry
         lo, hi = bounds_of(t, xs, params, N)
         nu = _norm(u)
         bviol = jnp.stack([jnp.max(jnp.maximum(lo - nu, 0.0)), jnp.max(jnp.maximum(nu - hi, 0.0))])
