@@ -155,6 +155,7 @@ def _median_time(fn, repeats: int) -> float:
 
 def constrained(steps: int = 100) -> None:
     """Constrained G-MPSP against cvxpy + Clarabel, fixed and free flight time."""
+    import dataclasses
     import os
 
     from softlanding.lunar.cases import LUNAR, MARS
@@ -162,23 +163,28 @@ def constrained(steps: int = 100) -> None:
 
     rows = []
     load = os.getloadavg()
-    for case, tf_fixed in ((LUNAR, 30.0), (MARS, 60.0)):
+    speed_case = dataclasses.replace(MARS, name="mars, V_max 60 m/s", max_speed_mps=60.0)
+    cases = ((LUNAR, 30.0, True), (MARS, 60.0, True), (speed_case, 58.0, False))
+    for case, tf_fixed, with_free in cases:
         x0 = np.array([*case.r0_m, *case.v0_mps, case.m0_kg])
         params = make_params(case.isp_s, "uniform", case.body, case.gravity_mps2)
 
-        def gm(tf, case=case, x0=x0, params=params):
+        def gm(tf, case=case, x0=x0, params=params, **kw):
             return solve_descent(
                 x0, case.site_m, case.cutoff_altitude_m, tf, steps, params, case.thrust_min_N,
                 case.thrust_max_N, case.dry_mass_kg, pointing_limit_deg=case.pointing_limit_deg,
                 glide_slope_deg=case.glide_slope_deg, max_speed_mps=case.max_speed_mps,
-                t_bracket_s=case.t_bracket_s,
+                t_bracket_s=case.t_bracket_s, **kw,
             )  # fmt: skip
 
         t0 = time.perf_counter()
         fixed = gm(tf_fixed)
         c_fixed = time.perf_counter() - t0
         assert fixed.converged, fixed.message
-        t_fixed = _median_time(lambda gm=gm, tf=tf_fixed: gm(tf), 10)
+        t_fixed = _median_time(lambda gm=gm, tf=tf_fixed: gm(tf), 15)
+        core = gm(tf_fixed, compiled_call=True)
+        core()
+        t_core = _median_time(core, 30)
         peers = [solve_gfold(case.gfold(tf_fixed, steps)) for _ in range(5)]
         assert peers[-1].success
         own = statistics.median(r.solver_time_s for r in peers)
@@ -186,39 +192,56 @@ def constrained(steps: int = 100) -> None:
         pf = peers[-1].fuel_kg
         rows.append((case.name, "fixed", f"{tf_fixed:.2f}", f"{fixed.fuel_kg:.3f}",
                      f"{pf:.3f}", f"{100 * (fixed.fuel_kg / pf - 1):+.3f}",
-                     f"{1e3 * t_fixed:.2f} (compile {c_fixed:.1f} s)", f"{1e3 * own:.1f}",
-                     f"{1e3 * total:.1f}", f"{own / t_fixed:.1f}x"))  # fmt: skip
-
+                     f"{fixed.iterations} / {fixed.dual_iterations}",
+                     f"{1e3 * t_core:.2f}", f"{1e3 * t_fixed:.2f} (compile {c_fixed:.1f} s)",
+                     f"{1e3 * own:.1f}", f"{1e3 * total:.1f}",
+                     f"{own / t_core:.1f}x / {own / t_fixed:.1f}x"))  # fmt: skip
+        if not with_free:
+            continue
         t0 = time.perf_counter()
         free = gm("free")
         c_free = time.perf_counter() - t0
         assert free.converged, free.message
-        t_free = _median_time(lambda gm=gm: gm("free"), 3)
+        t_free = _median_time(lambda gm=gm: gm("free"), 5)
+        core = gm("free", compiled_call=True)
+        core()
+        t_free_core = _median_time(core, 5)
         search = optimal_flight_time(case.gfold(tf_fixed, steps), *case.t_bracket_s, tol_s=0.05,
                                      full=True)  # fmt: skip
         pf = search.result.fuel_kg
         rows.append((case.name, f"free (G-MPSP {free.solves} solves, peer {search.solves})",
                      f"{free.flight_time_s:.2f} / {search.t_opt_s:.2f}", f"{free.fuel_kg:.3f}",
-                     f"{pf:.3f}", f"{100 * (free.fuel_kg / pf - 1):+.3f}",
+                     f"{pf:.3f}", f"{100 * (free.fuel_kg / pf - 1):+.3f}", "",
+                     f"{1e3 * t_free_core:.1f}",
                      f"{1e3 * t_free:.1f} (compile {c_free:.1f} s)",
                      f"{1e3 * search.solver_time_s:.0f}", f"{1e3 * search.wall_time_s:.0f}",
+                     f"{search.solver_time_s / t_free_core:.1f}x / "
                      f"{search.solver_time_s / t_free:.1f}x"))  # fmt: skip
     body = [
-        "## Constrained G-MPSP (fuel, thrust bounds, pointing) against cvxpy + Clarabel",
+        "## Constrained G-MPSP (fuel, thrust bounds, pointing, path limits) against cvxpy + "
+        "Clarabel",
         "",
         f"Command: `python benchmarks/bench_gfold.py` — {machine_line()}; load average "
         f"{load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f} at the start (shared machine: timings "
         "are noisy).",
         f"N = {steps}, uniform gravity. Lunar: report §3.4 case, T in [212.5, 2125] N. Mars: "
         "Açıkmeşe, Carson & Blackmore (2013) §IV, pointing 45°, glide slope 30°, V_max 90 m/s "
-        "(glide slope and speed are enforced by the peer and only checked on the G-MPSP plan).",
-        "G-MPSP times are medians of whole calls of `softlanding.lunar.descent.solve_descent` "
-        "after compilation; the peer's are Clarabel's own solve time and the whole cvxpy call "
-        "(build + canonicalisation + solve), summed over the search for free t_f.",
+        "(both solvers enforce every limit at every node; at the optimum of these two cases the "
+        "glide slope and speed limits are not active). The third case lowers V_max to 60 m/s: "
+        "the speed limit is then active over about a quarter of the flight, and G-MPSP carries "
+        "the path rows in its dual (module docstring of `softlanding.gmpsp.constrained`).",
+        "*compiled*: median of the jit-compiled solve alone on arguments already on the device "
+        "(`solve_descent(..., compiled_call=True)`), the counterpart of Clarabel's own solve "
+        "time; *whole call*: median of whole `solve_descent` calls (Python-side preparation and "
+        "checks included), the counterpart of the cvxpy total. The peer's times are Clarabel's "
+        "own solve time and the whole cvxpy call (build + canonicalisation + solve), summed over "
+        "the search for free t_f. *it*: outer iterations / dual Newton steps. Issue 13's "
+        "targets: 10x Clarabel's time, fixed and free t_f.",
         "",
         "| case | t_f | t_f [s] (G-MPSP / peer) | G-MPSP fuel [kg] | peer fuel [kg] | Δ fuel [%] "
-        "| G-MPSP [ms] | Clarabel [ms] | cvxpy total [ms] | speed-up vs Clarabel |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| it | G-MPSP compiled [ms] | G-MPSP whole call [ms] | Clarabel [ms] "
+        "| cvxpy total [ms] | Clarabel / G-MPSP (compiled / whole) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
         *["| " + " | ".join(r) + " |" for r in rows],
     ]
     print("\n".join(body))

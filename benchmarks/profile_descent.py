@@ -3,11 +3,11 @@
 Issue 13 asks the fixed-flight-time constrained solve to run at least 10x faster than
 Clarabel's own solve time. ``bench_gfold.py`` measures the default settings; this profile
 shows how the work depends on the homotopy that smooths the fuel objective
-(``COptions.kappa0``, ``kappa_factor``, module docstring of
+(``COptions.kappa0``, ``kappa_factor``, ``kappa_factor_path``, module docstring of
 :mod:`softlanding.gmpsp.constrained`): for each schedule and each case (lunar, report §3.4 with
-``T in [212.5, 2125] N`` at 30 s; Mars, Açıkmeşe, Carson & Blackmore 2013, at 60 s) the status,
-fuel, outer iterations, dual Newton steps summed over them and the median time of a whole
-``solve_descent`` call after compilation (Python-side set-up and checks included), next to
+``T in [212.5, 2125] N`` at 30 s; Mars, Açıkmeşe, Carson & Blackmore 2013, at 60 s; the same
+with a 60 m/s speed limit that is active, at 58 s) the status, fuel, outer iterations, dual
+Newton steps summed over them and the median time of the compiled solve, next to
 Clarabel's own solve time on the same case (median of 5, cvxpy + Clarabel, the peer of
 ``bench_gfold.py``). A profile for choosing defaults, not a verdict: the defaults are only
 changed after the descent tests pass with them.
@@ -18,6 +18,7 @@ docs/benchmarks.md.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import statistics
 import sys
@@ -40,24 +41,27 @@ from softlanding.lunar.descent import solve_descent  # noqa: E402
 from softlanding.lunar.model import make_params  # noqa: E402
 
 SCHEDULES = (
-    ("default", {}),
-    ("kappa0 = 0.1", {"kappa0": 0.1}),
+    ("default (x0.01, x0.1 with path rows)", {}),
+    ("x0.1 throughout (the former default)", {"kappa_factor": 0.1}),
+    ("x0.01 throughout", {"kappa_factor_path": 0.01}),
     ("kappa0 = 0.01", {"kappa0": 0.01}),
-    ("kappa_factor = 0.01", {"kappa_factor": 0.01}),
-    ("kappa0 = 0.01, kappa_factor = 0.01", {"kappa0": 0.01, "kappa_factor": 0.01}),
 )
-CASES = ((LUNAR, 30.0), (MARS, 60.0))
+CASES = (
+    (LUNAR, 30.0),
+    (MARS, 60.0),
+    (dataclasses.replace(MARS, name="mars, V_max 60 m/s", max_speed_mps=60.0), 58.0),
+)
 REPEATS = 15
 
 
-def _call(case, tf: float, options: COptions):
+def _call(case, tf: float, options: COptions, **kw):
     x0 = np.array([*case.r0_m, *case.v0_mps, case.m0_kg])
     params = make_params(case.isp_s, "uniform", case.body, case.gravity_mps2)
     return solve_descent(
         x0, case.site_m, case.cutoff_altitude_m, tf, 100, params, case.thrust_min_N,
         case.thrust_max_N, case.dry_mass_kg, pointing_limit_deg=case.pointing_limit_deg,
         glide_slope_deg=case.glide_slope_deg, max_speed_mps=case.max_speed_mps,
-        options=options,
+        options=options, **kw,
     )  # fmt: skip
 
 
@@ -77,10 +81,12 @@ def main() -> None:
             t0 = time.perf_counter()
             sol = _call(case, tf, opts)
             compile_s = time.perf_counter() - t0
+            core = _call(case, tf, opts, compiled_call=True)
+            core()
             times = []
             for _ in range(REPEATS):
                 t0 = time.perf_counter()
-                sol = _call(case, tf, opts)
+                core()
                 times.append(time.perf_counter() - t0)
             med = statistics.median(times)
             base_fuel.setdefault(case.name, sol.fuel_kg)
@@ -97,9 +103,11 @@ def main() -> None:
         "",
         f"Command: `python benchmarks/profile_descent.py` — {machine_line()}; load average "
         f"{load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f} at the start.",
-        "Fixed flight time (lunar 30 s, Mars 60 s), N = 100, fuel objective, uniform gravity; "
+        "Fixed flight time (lunar 30 s, Mars 60 s, Mars with a 60 m/s speed limit, active over "
+        "a quarter of the flight, 58 s), N = 100, fuel objective, uniform gravity; "
         "*time* is the median of "
-        f"{REPEATS} whole `solve_descent` calls after compilation; Clarabel's own solve time "
+        f"{REPEATS} runs of the compiled solve (`solve_descent(..., compiled_call=True)`) after "
+        "compilation; Clarabel's own solve time "
         "is the median of 5 cvxpy + Clarabel solves of the same case; *Δ fuel* is against "
         "Clarabel's fuel. Issue 13's target: 10x Clarabel's time.",
         "",
@@ -108,11 +116,11 @@ def main() -> None:
         "|---|---|---|---|---|---|---|---|---|---|---|",
         *rows,
         "",
-        "Default: `kappa0 = 1`, `kappa_factor = 0.1`, `kappa_final = 1e-4` (five smoothing "
-        "levels). The schedules reach the same fuel; the dual Newton steps, and with them the "
-        "time, depend on where the homotopy starts and how fast it shrinks, in a way that "
-        "differs between the cases. The defaults stay until a schedule is shown to be as "
-        "robust on the descent tests.",
+        "Default: `kappa0 = 1`, `kappa_final = 1e-4`, `kappa_factor = 0.01` while no path row "
+        "is in the dual and `kappa_factor_path = 0.1` once one is. All schedules reach the same "
+        "fuel; the dual Newton steps, and with them the time, depend on how fast the homotopy "
+        "shrinks: fast where no path constraint is active, slower where one is (the smoothing "
+        "and the active set then change together).",
     ]
     path = update_section("profile_descent", "\n".join(lines))
     print(f"wrote {path}")

@@ -90,7 +90,10 @@ def test_default_summary_gains_the_new_keys(tmp_path):
      (("guidance.glide_slope_deg=95",), "guidance.glide_slope_deg"),
      (("guidance.max_speed_mps=-3",), "guidance.max_speed_mps"),
      (("body.name=venus",), "body.name"),
-     (("guidance.objective=fuel", "guidance.closed_loop=true"), "guidance.closed_loop")],
+     (("guidance.thrust_margin=0.6",), "guidance.thrust_margin"),
+     (("guidance.objective=fuel", "guidance.closed_loop=true", "vehicle.min_thrust_N=1500",
+       "guidance.thrust_margin=0.3"), "guidance.thrust_margin"),
+     (("guidance.objective=fuel", "guidance.closed_loop=true", "body.name=mars"), "body.name")],
 )  # fmt: skip
 def test_bad_new_keys_exit_2_naming_the_field(tmp_path, sets, field):
     res, out = _run(tmp_path, *sets)
@@ -106,3 +109,48 @@ def test_infeasible_thrust_exits_2_naming_max_thrust(tmp_path):
     errors = [ln for ln in res.output.splitlines() if ln.startswith("error:")]
     assert len(errors) == 1 and errors[0].startswith("error: vehicle.max_thrust_N: infeasible")
     assert not out.exists()
+
+
+CLOSED = (
+    "guidance.closed_loop=true",
+    "guidance.objective=fuel",
+    "guidance.flight_time_s=free",
+    "guidance.gravity=uniform",
+    "guidance.steps=40",
+    "guidance.closed_loop_steps=40",
+    "vehicle.min_thrust_N=212.5",
+    "vehicle.max_thrust_N=2125",
+)
+
+
+def test_fuel_closed_loop_with_free_flight_time_runs_end_to_end(tmp_path):
+    res, out = _run(tmp_path, *CLOSED)
+    assert res.exit_code == 0, res.output
+    s = json.loads((out / "summary.json").read_text())
+    assert s["objective"] == "fuel" and s["min_thrust_N"] == 212.5 and s["converged"] is True
+    assert s["flight_time_mode"] == "free" and 23.5 < s["flight_time_s"] < 25.0
+    assert s["flight_time_s"] == round(s["reference_flight_time_s"], 2)
+    cl = s["closed_loop"]
+    assert cl["status"] == "landed" and cl["all_converged"] and cl["infeasible_solves"] == 0
+    cv = s["constraint_violation"]
+    assert set(cv) >= {"min_thrust_N", "max_thrust_N", "propellant_kg", "altitude_m"}
+    assert cv["max_thrust_N"] <= 1e-9 * 2125 and cv["min_thrust_N"] <= 1e-9 * 2125  # rounding
+    assert 6.8 < s["fuel_used_kg"] < 7.1 and s["success"] is True
+    assert s["terminal_position_error_m"] < 1e-3
+    assert (out / "figures" / "fig3_7_thrust.png").exists()
+
+
+def test_retargeting_with_the_fuel_closed_loop_lands_at_the_new_site(tmp_path):
+    res, out = _run(tmp_path, *CLOSED, "retarget.time_s=6", "retarget.site_m=[90, 30, 0]")
+    assert res.exit_code == 0, res.output
+    s = json.loads((out / "summary.json").read_text())
+    assert s["closed_loop"]["retargeted"] is True and s["closed_loop"]["status"] == "landed"
+    assert s["site_m"] == [90.0, 30.0, 0.0] and s["touchdown_position_error_m"] < 0.01
+
+
+def test_a_retarget_after_the_chosen_flight_times_last_resolve_exits_2(tmp_path):
+    res, out = _run(tmp_path, *CLOSED, "retarget.time_s=30", "retarget.site_m=[90, 30, 0]")
+    assert res.exit_code == 2, res.output
+    errors = [ln for ln in res.output.splitlines() if ln.startswith("error:")]
+    assert len(errors) == 1 and errors[0].startswith("error: retarget.time_s")
+    assert "chosen free flight time" in errors[0] and not out.exists()

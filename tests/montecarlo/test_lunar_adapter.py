@@ -147,3 +147,47 @@ def test_campaign_criteria_are_the_nominal_runs_criteria():
     assert crit["propellant_margin_kg"].min == 10.0
     assert crit["touchdown_vertical_speed_mps"].max == 2.5  # the campaign's own table wins
     assert tight.hash == base.hash
+
+
+def test_constrained_campaign_reports_infeasible_guidance_by_name():
+    """Issue 13: a campaign on the fuel-optimal guidance (thrust in [212.5, 2125] N, free t_f
+    chosen once on the nominal state). Runs that start diving faster than the engine can stop
+    (v0_z down to -60 m/s at 200 m) have no plan: status guidance_infeasible, never a success,
+    counted under its own name; the others land."""
+    import pandas as pd
+
+    from softlanding.lunar.closed_loop import LandingStatus
+    from softlanding.montecarlo.config import criteria_of
+    from softlanding.montecarlo.stats import add_success_columns, summarize, summary_markdown
+
+    c = campaign(
+        "runs=6", "chunk_size=6", "seed=5", "default_dispersions=false",
+        "nominal.guidance.objective=fuel", "nominal.guidance.flight_time_s=free",
+        "nominal.guidance.steps=40", "nominal.guidance.gravity=uniform",
+        "nominal.vehicle.min_thrust_N=212.5", "nominal.vehicle.max_thrust_N=2125",
+        "dispersions.v0_z_mps.dist=uniform", "dispersions.v0_z_mps.low=-60",
+        "dispersions.v0_z_mps.high=5",
+    )  # fmt: skip
+    rows = evaluate_indices(c, np.arange(6))
+    infeasible = rows["status"] == LandingStatus.GUIDANCE_INFEASIBLE
+    assert infeasible.any() and not infeasible.all(), rows["status"]
+    # the engine's net 2.4 m/s^2 stops at most ~31 m/s within 200 m: the split is physical
+    np.testing.assert_array_equal(infeasible, rows["v0_z_mps"] < -25.0)
+    ok = (LandingStatus.LANDED, LandingStatus.GUIDANCE_FAILURE)
+    assert np.all(np.isin(rows["status"][~infeasible], ok))
+    df = add_success_columns(LUNAR, pd.DataFrame(rows | {"run": np.arange(6)}),
+                             criteria_of(LUNAR, c.cfg))  # fmt: skip
+    assert not df["success"][infeasible].any()
+    s = summarize(LUNAR, df, criteria_of(LUNAR, c.cfg), seed=5)
+    assert s["status_counts"]["guidance_infeasible"] == int(infeasible.sum())
+    assert "| guidance_infeasible |" in summary_markdown(LUNAR, s)
+
+
+def test_constrained_campaign_with_an_infeasible_nominal_is_refused_before_any_run():
+    with pytest.raises(InputError) as info:
+        load_campaign(LUNAR, None, [
+            "nominal.guidance.objective=fuel", "nominal.guidance.flight_time_s=free",
+            "nominal.guidance.steps=40", "nominal.vehicle.min_thrust_N=50",
+            "nominal.vehicle.max_thrust_N=700", "nominal.guidance.flight_time_bracket_s=[10, 20]",
+        ])  # fmt: skip
+    assert info.value.field.startswith("nominal.") and "infeasible" in info.value.message

@@ -40,7 +40,10 @@ from softlanding.lunar.closed_loop import (
 )
 from softlanding.lunar.config import (
     LunarConfig,
+    check_closed_loop,
     check_config,
+    closed_loop_flight_time,
+    closed_loop_reference,
     closed_loop_settings,
     constrained_guidance,
     landing_criteria,
@@ -90,6 +93,8 @@ def _run_locked(cfg: LunarConfig, out: Path | str, echo: Callable[[str], Any]) -
     g, veh, tg = cfg.guidance, cfg.vehicle, cfg.target
     params = make_params(veh.isp_s, g.gravity, cfg.body.name, cfg.body.surface_gravity_mps2)
     if constrained_guidance(cfg):
+        if g.closed_loop or cfg.retarget.enabled:
+            return _run_constrained_closed(cfg, out, params, echo)
         return _run_constrained(cfg, out, params, echo)
     x0 = np.array([*cfg.initial.position_m, *cfg.initial.velocity_mps, veh.mass_kg])
     closed = g.closed_loop or cfg.retarget.enabled
@@ -322,12 +327,7 @@ def _run_constrained(cfg: LunarConfig, out: Path | str, params: Any, echo) -> di
         solve_descent(**kw, diagnose=False)
         times.append(time.perf_counter() - t0)
     solve_t = float(np.median(times))
-    if sol.status == "infeasible":
-        field, _, rest = sol.message.partition(" ")
-        field = field.rstrip(":")
-        if "." not in field or not field.replace("_", "").replace(".", "").isalnum():
-            field, rest = "guidance.flight_time_s", sol.message
-        raise InputError(field, f"infeasible: {rest.lstrip('= ').strip()}")
+    _raise_if_infeasible(sol)
     summary: dict[str, Any] = {
         "status": sol.status,
         "converged": sol.converged,
@@ -412,6 +412,214 @@ def _run_constrained(cfg: LunarConfig, out: Path | str, params: Any, echo) -> di
     echo(
         f"  fuel {fuel:.3f} kg at t_f = {sol.flight_time_s:.2f} s, terminal error "
         f"{summary['terminal_position_error_m']:.2e} m / "
+        f"{summary['terminal_velocity_error_mps']:.2e} m/s, peak thrust {peak:.0f} N"
+    )
+    echo(verdict_line(summary["success"], detail))
+    echo(f"  wrote {Path(out).resolve()}")
+    return summary
+
+
+def _raise_if_infeasible(sol: Any) -> None:
+    """An infeasible constrained solve is bad input: one line naming the binding field."""
+    if sol.status == "infeasible":
+        field, _, rest = sol.message.partition(" ")
+        field = field.rstrip(":")
+        if "." not in field or not field.replace("_", "").replace(".", "").isalnum():
+            field, rest = "guidance.flight_time_s", sol.message
+        raise InputError(field, f"infeasible: {rest.lstrip('= ').strip()}")
+
+
+def _flown_violation(cfg: LunarConfig, r, v, thrust, m, site) -> dict[str, float]:
+    """Largest violation of each active limit by the flown (truth) powered phase: thrust
+    range while lit (samples before the last, whose row repeats), pointing from +z [deg],
+    altitude, glide slope [m below the cone] and speed [m/s] at every sample, propellant [kg]."""
+    g, veh = cfg.guidance, cfg.vehicle
+    nT = np.linalg.norm(thrust[:-1], axis=1)
+    lit = m[:-1] > veh.dry_mass_kg
+    nT_lit = nT[lit] if np.any(lit) else np.zeros(1)
+    rel = r - site
+    h = rel[:, 2]
+    viol = {
+        "min_thrust_N": float(np.max(np.maximum(veh.min_thrust_N - nT_lit, 0.0))),
+        "max_thrust_N": float(np.max(np.maximum(nT_lit - veh.max_thrust_N, 0.0))),
+        "propellant_kg": max(float(veh.dry_mass_kg - np.min(m)), 0.0),
+        "altitude_m": float(np.max(np.maximum(-h, 0.0))),
+    }
+    if g.pointing_limit_deg is not None:
+        cosang = np.clip(thrust[:-1, 2] / np.where(nT > 0, nT, 1.0), -1.0, 1.0)
+        ang = np.where(nT > 0, np.degrees(np.arccos(cosang)), 0.0)
+        viol["pointing_deg"] = float(np.max(np.maximum(ang - g.pointing_limit_deg, 0.0)))
+    if g.glide_slope_deg is not None:
+        cone = np.tan(np.radians(g.glide_slope_deg)) * np.linalg.norm(rel[:, :2], axis=1)
+        viol["glide_slope_m"] = float(np.max(np.maximum(cone - h, 0.0)))
+    if g.max_speed_mps is not None:
+        speed = np.linalg.norm(v, axis=1)
+        viol["speed_mps"] = float(np.max(np.maximum(speed - g.max_speed_mps, 0.0)))
+    return viol
+
+
+def _run_constrained_closed(cfg: LunarConfig, out: Path | str, params: Any, echo) -> dict:
+    """Closed loop on the constrained guidance (issue 13): the reference solve (the free
+    flight time's choice), then the closed loop at the guidance rate on the truth model."""
+    g, veh, tg = cfg.guidance, cfg.vehicle, cfg.target
+    ft = g.flight_time_s
+    echo(
+        f"constrained G-MPSP closed loop: objective {g.objective}, flight time "
+        f"{ft if ft == 'free' else f'{ft:g} s'}, thrust [{veh.min_thrust_N:g}, "
+        f"{veh.max_thrust_N:g}] N (margin {g.thrust_margin:g}), {g.rate_hz:g} Hz, "
+        f"N={g.closed_loop_steps}, {g.gravity} gravity"
+    )
+    t0 = time.perf_counter()
+    ref = closed_loop_reference(cfg, params)
+    ref_t = time.perf_counter() - t0
+    _raise_if_infeasible(ref)
+    lines = [
+        f"  reference solve: {ref.status} after {ref.iterations} iterations, "
+        f"t_f = {ref.flight_time_s:.3f} s ({ref_t:.2f} s with compilation)"
+    ]
+    summary: dict[str, Any] = {
+        "status": ref.status,
+        "converged": ref.converged,
+        "iterations": ref.iterations,
+        "objective": g.objective,
+        "flight_time_mode": "free" if ft == "free" else "fixed",
+        "flight_time_window_s": ref.window_s,
+        "reference_flight_time_s": ref.flight_time_s,
+        "reference_fuel_kg": ref.fuel_kg if ref.converged else None,
+        "min_thrust_N": veh.min_thrust_N,
+        "max_thrust_N": veh.max_thrust_N,
+        "thrust_margin": g.thrust_margin,
+        "body": cfg.body.name,
+        "steps": g.closed_loop_steps,
+        "gravity": g.gravity,
+        "vertical_touchdown": False,
+    }
+    if not ref.converged:
+        summary["flight_time_s"] = ref.flight_time_s
+        summary.update(_null_solution(cfg))
+        summary["message"] = ref.message
+        _write(out, cfg, summary, None, echo)
+        _flush(echo, lines)
+        echo(f"  not converged: {ref.message}; no solution written (see summary.json)")
+        echo(verdict_line(False, summary["criteria_detail"]))
+        return summary
+    tf = closed_loop_flight_time(cfg, ref)
+    check_closed_loop(cfg, tf)
+    summary["flight_time_s"] = tf
+    settings = closed_loop_settings(cfg, tf)
+    disp = nominal_dispersion(
+        position_m=cfg.initial.position_m,
+        velocity_mps=cfg.initial.velocity_mps,
+        mass_kg=veh.mass_kg,
+        isp_s=veh.isp_s,
+        site_m=tg.site_m,
+        retarget_time_s=cfg.retarget.time_s if cfg.retarget.enabled else math.inf,
+        retarget_site_m=cfg.retarget.site_m if cfg.retarget.enabled else tg.site_m,
+    )
+    fly = make_closed_loop(settings, trace=True)
+    t0 = time.perf_counter()
+    outc, tr = jax.block_until_ready(fly(disp, None))
+    cl_wall = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    jax.block_until_ready(fly(disp, None))
+    cl_run = time.perf_counter() - t0
+    status = LandingStatus(int(outc.status))
+    n_solves = int(np.asarray(tr.solve_status).size)
+    summary["closed_loop"] = {
+        "status": status.name.lower(),
+        "all_converged": bool(outc.all_converged),
+        "solves": n_solves,
+        "failed_solves": int(outc.n_failed_solves),
+        "infeasible_solves": int(outc.n_infeasible_solves),
+        "iterations_total": int(outc.iterations_total),
+        "guidance_rate_hz": g.rate_hz,
+        "steps_per_solve": settings.steps,
+        "run_time_s": cl_run,
+        "compile_time_s": max(cl_wall - cl_run, 0.0),
+        "retargeted": bool(outc.retargeted),
+    }
+    summary["solve_time_s"] = cl_run / n_solves
+    summary["compile_time_s"] = summary["closed_loop"]["compile_time_s"]
+    if not (bool(outc.all_converged) and status == LandingStatus.LANDED):
+        summary["status"] = "closed_loop_" + status.name.lower()
+        summary["converged"] = False
+        summary.update(_null_solution(cfg))
+        _write(out, cfg, summary, None, echo)
+        _flush(echo, lines)
+        echo(f"  closed loop failed: {summary['status']} (see summary.json)")
+        echo(verdict_line(False, summary["criteria_detail"]))
+        return summary
+    xs = np.asarray(tr.x)
+    site = np.asarray(outc.site_m)
+    target = np.asarray(_target_output(site, tg.cutoff_altitude_m))
+    t_nodes = np.asarray(tr.t)
+    r_nodes, v_nodes, m_nodes = xs[:, 0:3], xs[:, 3:6], xs[:, 6]
+    thrust_nodes = np.asarray(tr.thrust)
+    xN = np.concatenate([r_nodes[-1], v_nodes[-1]])
+    err = xN - target
+    fuel = float(veh.mass_kg - m_nodes[-1])
+    peak = float(np.max(np.linalg.norm(thrust_nodes, axis=1)))
+    events: tuple[tuple[float, str], ...] = ()
+    sites: tuple[tuple[str, np.ndarray], ...] = (("site", np.asarray(tg.site_m)),)
+    if cfg.retarget.enabled:
+        events = ((float(cfg.retarget.time_s), "re-targeting"),)
+        sites = (
+            ("initial site", np.asarray(tg.site_m)),
+            ("new site", np.asarray(cfg.retarget.site_m)),
+        )
+    t_fall, r_td, v_td = (np.asarray(a) for a in free_fall(xN[:3], xN[3:], site[2], params))
+    traj = LandingTrajectory(
+        t=t_nodes,
+        r=r_nodes,
+        v=v_nodes,
+        m=m_nodes,
+        thrust=thrust_nodes,
+        phase=np.array(["powered"] * (len(t_nodes) - 1) + ["cutoff"], dtype=object),
+        events=events,
+        sites=sites,
+        thrust_bounds_N=(veh.min_thrust_N, veh.max_thrust_N),
+        glide_slope_deg=g.glide_slope_deg,
+    )
+    traj = with_free_fall(traj, float(t_fall), np.asarray(gravity(jnp.asarray(xN[:3]), params)))
+    miss = float(np.linalg.norm(r_td[:2] - site[:2]))
+    margin = float(m_nodes[-1] - veh.dry_mass_kg)
+    criteria, detail = landing_criteria(cfg, True, v_td, miss, margin)
+    summary.update(
+        {
+            "fuel_used_kg": fuel,
+            "final_mass_kg": float(m_nodes[-1]),
+            "touchdown_time_s": tf + float(t_fall),
+            "terminal_position_error_m": float(np.linalg.norm(err[:3])),
+            "terminal_velocity_error_mps": float(np.linalg.norm(err[3:])),
+            "terminal_position_error_vector_m": err[:3],
+            "terminal_velocity_error_vector_mps": err[3:],
+            "cutoff_thrust_tilt_deg": float(outc.cutoff_tilt_deg),
+            "touchdown_speed_mps": float(np.linalg.norm(v_td)),
+            "touchdown_velocity_mps": v_td,
+            "touchdown_position_m": r_td,
+            "touchdown_position_error_m": miss,
+            "touchdown_vertical_speed_mps": float(-v_td[2]),
+            "touchdown_horizontal_speed_mps": float(np.linalg.norm(v_td[:2])),
+            "propellant_margin_kg": margin,
+            "peak_thrust_N": peak,
+            "constraint_violation": _flown_violation(
+                cfg, r_nodes, v_nodes, thrust_nodes, m_nodes, site
+            ),
+            "site_m": site,
+            "success": all(criteria.values()),
+            "criteria": criteria,
+            "criteria_detail": detail,
+        }
+    )
+    _write(out, cfg, summary, traj, echo)
+    lines.append(
+        f"  closed loop: {n_solves} solves at {g.rate_hz:g} Hz, "
+        f"{int(outc.iterations_total)} iterations, all converged"
+    )
+    _flush(echo, lines)
+    echo(
+        f"  fuel {fuel:.3f} kg at t_f = {tf:g} s (reference {ref.fuel_kg:.3f} kg), terminal "
+        f"error {summary['terminal_position_error_m']:.2e} m / "
         f"{summary['terminal_velocity_error_mps']:.2e} m/s, peak thrust {peak:.0f} N"
     )
     echo(verdict_line(summary["success"], detail))

@@ -54,7 +54,23 @@ Status codes (:class:`LandingStatus`): ``0`` landed with every solve converged, 
 but at least one solve did not converge (a previous plan was flown), ``2`` non-finite values,
 ``3`` no touchdown (surface not reached after cut-off, or cut-off below the surface), ``4``
 propellant depleted (the truth mass reached ``dry_mass_kg`` before cut-off; whatever
-touchdown follows is not a powered landing).
+touchdown follows is not a powered landing), ``5`` guidance infeasible (constrained guidance
+only: the first solve to a site, at t = 0 or the first after the re-targeting decision,
+reported ``infeasible``: no plan exists for that landing). Priority: ``2`` > ``4`` > ``5`` >
+``3`` > ``1`` > ``0``.
+
+Constrained guidance (issue 13)
+-------------------------------
+With ``settings.descent`` (:class:`~softlanding.lunar.descent_loop.DescentGuidance`) each
+solve is the constrained G-MPSP problem of :mod:`softlanding.lunar.descent` (fuel or energy,
+thrust bounds, pointing, path limits) on the same grid, warm started from the hover thrust
+acceleration at the first cycle; solve statuses are then
+:class:`~softlanding.gmpsp.constrained.CStatus` codes (``0`` converged as for the energy
+solver). The truth engine's thrust magnitude is kept in ``[min_thrust_N, max_thrust_N]``
+while propellant remains. A free flight time is chosen before flight (the horizon is static):
+see :mod:`softlanding.lunar.descent_loop` and :func:`softlanding.lunar.config.
+closed_loop_flight_time`. With ``descent = None`` the energy guidance runs bit for bit as
+before.
 """
 
 from __future__ import annotations
@@ -73,6 +89,8 @@ import numpy as np
 from softlanding.core.integrators import rk4_step
 from softlanding.core.runtime import require_x64
 from softlanding.gmpsp import Status
+from softlanding.gmpsp.constrained import CStatus
+from softlanding.lunar.descent_loop import DescentGuidance, hover_guess, make_descent_plan
 from softlanding.lunar.guidance import control_weight_diag, make_guidance_solve, target_output
 from softlanding.lunar.model import (
     G0_MPS2,
@@ -93,6 +111,7 @@ class LandingStatus(IntEnum):
     NONFINITE = 2
     NO_TOUCHDOWN = 3
     PROPELLANT_DEPLETED = 4
+    GUIDANCE_INFEASIBLE = 5
 
 
 class Dispersion(NamedTuple):
@@ -179,6 +198,12 @@ class ClosedLoopSettings:
     position_tol_m, velocity_tol_mps : G-MPSP terminal tolerances.
     max_thrust_N : truth thrust limit [N] (``inf``: none).
     dry_mass_kg : truth mass [kg] at which the engine flames out (0: never).
+    min_thrust_N : lowest truth thrust of the lit engine [N] (0: none); the truth thrust
+        magnitude is raised to it while propellant remains.
+    descent : the constrained guidance (:class:`~softlanding.lunar.descent_loop.
+        DescentGuidance`) flown instead of the report's energy guidance; ``None``: energy.
+        With it the vertical-touchdown weight keys and ``max_iterations`` are unused (the
+        solver's own ``COptions`` apply).
     """
 
     flight_time_s: float = 54.0
@@ -198,8 +223,12 @@ class ClosedLoopSettings:
     velocity_tol_mps: float = 1e-6
     max_thrust_N: float = math.inf
     dry_mass_kg: float = 0.0
+    min_thrust_N: float = 0.0
+    descent: DescentGuidance | None = None
 
     def __post_init__(self) -> None:
+        if not 0.0 <= self.min_thrust_N < self.max_thrust_N:
+            raise ValueError("need 0 <= min_thrust_N < max_thrust_N")
         if not self.flight_time_s > 0:
             raise ValueError("flight_time_s must be > 0")
         if int(self.steps) < 2:
@@ -229,6 +258,8 @@ class Outcomes(NamedTuple):
     all_converged : every G-MPSP solve converged.
     first_converged : the first (t = 0) solve converged.
     n_failed_solves : number of solves that did not converge.
+    n_infeasible_solves : number of solves that reported ``infeasible`` (constrained guidance
+        only; 0 for the energy guidance).
     iterations_total : G-MPSP iterations summed over all solves.
     retargeted : the re-targeting event was honoured.
     site_m : (3,) the site in force (targeted by the last solve) [m].
@@ -261,6 +292,7 @@ class Outcomes(NamedTuple):
     fuel_used_kg: Any
     final_mass_kg: Any
     peak_thrust_N: Any
+    n_infeasible_solves: Any
 
 
 class Trace(NamedTuple):
@@ -303,6 +335,7 @@ class _Truth(NamedTuple):
     rot: Any
     tmax: Any
     m_dry: Any
+    tmin: Any = None  # None: no lower limit (static)
 
 
 def _truth_force(z: jax.Array, a_cmd: jax.Array, tp: _Truth) -> tuple[jax.Array, jax.Array]:
@@ -310,6 +343,8 @@ def _truth_force(z: jax.Array, a_cmd: jax.Array, tp: _Truth) -> tuple[jax.Array,
     F = tp.scale * (tp.rot @ F_cmd)
     nF = safe_norm(F)
     F = F * jnp.minimum(1.0, tp.tmax / jnp.where(nF > 0, nF, 1.0))
+    if tp.tmin is not None:  # a lit engine cannot throttle below T_min
+        F = F * jnp.maximum(1.0, tp.tmin / jnp.where(nF > 0, nF, tp.tmin))
     F = jnp.where(z[6] > tp.m_dry, F, 0.0)  # flame-out: no propellant left
     return F, F_cmd
 
@@ -371,8 +406,11 @@ def _simulate(params: Dispersion, key: Any, settings: ClosedLoopSettings):
     P = float(s.guidance_period_s)
     Tf = float(s.flight_time_s)
     J = s.n_cycles
-    solve = make_guidance_solve(int(s.max_iterations))
     lp_nom = make_params(s.isp_s, s.gravity)
+    if s.descent is None:
+        solve = make_guidance_solve(int(s.max_iterations))
+    else:
+        dplan = make_descent_plan(s.descent, lp_nom, float(s.dry_mass_kg), Tf)
     lp_true = lp_nom._replace(isp_s=jnp.asarray(params.isp_s, dtype=jnp.float64))
     tp = _Truth(
         lp=lp_true,
@@ -381,6 +419,7 @@ def _simulate(params: Dispersion, key: Any, settings: ClosedLoopSettings):
         rot=_rotation(jnp.asarray(params.misalignment_rad, dtype=jnp.float64)),
         tmax=jnp.float64(s.max_thrust_N),
         m_dry=jnp.float64(s.dry_mass_kg),
+        tmin=jnp.float64(s.min_thrust_N) if s.min_thrust_N > 0 else None,
     )
     tol = jnp.array([s.position_tol_m] * 3 + [s.velocity_tol_mps] * 3)
     site0 = jnp.asarray(params.site_m, dtype=jnp.float64)
@@ -414,6 +453,11 @@ def _simulate(params: Dispersion, key: Any, settings: ClosedLoopSettings):
         tg = grid(t0, first)
         site = jnp.where(t0 >= t_rt, site1, site0)
         u_ws = _interp_plan(t_prev, u_prev, tg)
+        if s.descent is not None:
+            y_t = target_output(site, s.cutoff_altitude_m)
+            u_new, st, it = dplan(tg, navigate(z, j), u_ws, site, y_t, tol)
+            u = jnp.where(st == CStatus.CONVERGED, u_new, u_ws)
+            return tg, u, st, it, site
         R = control_weight_diag(tg, Tf, s.vertical_touchdown, s.vertical_weight, s.vertical_time_s)
         res = solve(
             tg, navigate(z, j), u_ws, target_output(site, s.cutoff_altitude_m), R, lp_nom, tol
@@ -422,9 +466,12 @@ def _simulate(params: Dispersion, key: Any, settings: ClosedLoopSettings):
         u = jnp.where(ok, res.u, u_ws)
         return tg, u, res.status, res.iterations, site
 
-    # initial guess: near-zero thrust, uniform grid
+    # initial guess: near-zero thrust (energy) or hover (constrained), uniform grid
     t_init = jnp.linspace(0.0, Tf, N + 1)
-    u_init = jnp.tile(jnp.array([0.0, 0.0, 1e-6]), (N, 1))
+    if s.descent is None:
+        u_init = jnp.tile(jnp.array([0.0, 0.0, 1e-6]), (N, 1))
+    else:
+        u_init = hover_guess(lp_nom, N)
 
     def cycle(carry, j):
         z, t_prev, u_prev = carry
@@ -470,18 +517,24 @@ def _simulate(params: Dispersion, key: Any, settings: ClosedLoopSettings):
     finite = jnp.all(jnp.isfinite(x_all)) & jnp.all(jnp.isfinite(F_all))
     touched = jnp.isfinite(t_fall) & (zF[2] >= siteF[2])
     depleted = jnp.min(x_all[:, 6]) <= s.dry_mass_kg
+    landed = jnp.where(n_failed > 0, LandingStatus.GUIDANCE_FAILURE, LandingStatus.LANDED)
+    if s.descent is None:
+        n_infeasible = jnp.int32(0)
+    else:
+        infeasible = statuses == CStatus.INFEASIBLE
+        n_infeasible = jnp.sum(infeasible)
+        # the first solve to each site: t = 0, and the first one after the re-targeting time
+        solve_ts = jnp.concatenate([solve_t, tJ[None]])
+        prev_ts = jnp.concatenate([jnp.full(1, -jnp.inf), solve_ts[:-1]])
+        first_to_site = (solve_ts == 0.0) | ((solve_ts >= t_rt) & (prev_ts < t_rt))
+        no_plan = jnp.any(infeasible & first_to_site)
+    after_depletion = jnp.where(~touched, LandingStatus.NO_TOUCHDOWN, landed)
+    if s.descent is not None:  # an infeasible guidance is the cause of what follows
+        after_depletion = jnp.where(no_plan, LandingStatus.GUIDANCE_INFEASIBLE, after_depletion)
     status = jnp.where(
         ~finite,
         LandingStatus.NONFINITE,
-        jnp.where(
-            depleted,
-            LandingStatus.PROPELLANT_DEPLETED,
-            jnp.where(
-                ~touched,
-                LandingStatus.NO_TOUCHDOWN,
-                jnp.where(n_failed > 0, LandingStatus.GUIDANCE_FAILURE, LandingStatus.LANDED),
-            ),
-        ),
+        jnp.where(depleted, LandingStatus.PROPELLANT_DEPLETED, after_depletion),
     ).astype(jnp.int32)
 
     def nan_unless(v):  # a touchdown quantity means nothing without a touchdown
@@ -506,6 +559,7 @@ def _simulate(params: Dispersion, key: Any, settings: ClosedLoopSettings):
         fuel_used_kg=m0 - zF[6],
         final_mass_kg=zF[6],
         peak_thrust_N=jnp.max(jnp.linalg.norm(F_all, axis=1)),
+        n_infeasible_solves=jnp.asarray(n_infeasible).astype(jnp.int32),
     )
     return out, trace
 

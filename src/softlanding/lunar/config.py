@@ -9,10 +9,17 @@ criteria, with the same defaults, as the lunar Monte Carlo campaign: the campaig
 default criteria from its nominal config's ``criteria``). The CLI app
 (:mod:`softlanding.lunar.app`) and the Monte Carlo adapter (:mod:`softlanding.montecarlo.lunar`)
 both import from here, so that the library never imports the application layer.
+
+The constrained closed loop (issue 13) needs one solve before it flies when
+``guidance.flight_time_s = "free"``: :func:`closed_loop_reference` solves the free-``t_f``
+problem once on the nominal initial state and :func:`closed_loop_flight_time` gives the flight
+time the closed loop then flies (:mod:`softlanding.lunar.descent_loop`); the timing checks of
+that run (:func:`check_closed_loop`) follow it.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Annotated, Any, Literal
 
@@ -21,6 +28,8 @@ from pydantic import Field, model_validator
 from softlanding.core.errors import InputError
 from softlanding.io.config import StrictModel
 from softlanding.lunar.closed_loop import ClosedLoopSettings
+from softlanding.lunar.descent import DescentSolution, solve_descent
+from softlanding.lunar.descent_loop import DescentGuidance, chosen_flight_time
 from softlanding.lunar.model import R_MOON_M
 
 #: Lunar escape speed [m/s], 2.38 km/s (NASA Moon Fact Sheet).
@@ -103,6 +112,13 @@ class GuidanceConfig(StrictModel):
     hold_time_s: float = Field(4.0, ge=0.0)
     closed_loop_steps: int = Field(40, ge=10, le=1000)
     truth_substeps: int = Field(10, ge=1, le=1000)
+    thrust_margin: float = Field(
+        0.05,
+        ge=0.0,
+        lt=0.5,
+        description="fraction of max thrust the constrained closed loop holds in reserve at "
+        "the start, released with the time to go (docs/assumptions.md)",
+    )
 
 
 class RetargetConfig(StrictModel):
@@ -256,46 +272,51 @@ def check_config(cfg: LunarConfig, closed_loop: bool = False) -> None:
         raise InputError(
             "body.name", "the closed loop and Monte Carlo fly the Moon only", got=cfg.body.name
         )
-    if constrained_guidance(cfg):
-        if closed_loop or g.closed_loop or cfg.retarget.enabled:
-            raise InputError(
-                "guidance.closed_loop",
-                "the closed loop and re-targeting fly the report's energy guidance only: "
-                "use guidance.objective = 'energy', a fixed flight_time_s, "
-                "vehicle.min_thrust_N = 0 and no pointing/glide-slope/speed limit "
-                "(constrained closed loop not implemented)",
-                got=True,
-            )
-        return
     closed = closed_loop or g.closed_loop or cfg.retarget.enabled
-    if closed:
-        period = 1.0 / g.rate_hz
-        if g.hold_time_s >= g.flight_time_s:
+    if constrained_guidance(cfg) and closed:
+        top = 1.0 - v.min_thrust_N / v.max_thrust_N
+        if not g.thrust_margin < top:
             raise InputError(
-                "guidance.hold_time_s", "must be < guidance.flight_time_s", got=g.hold_time_s
-            )
-        if g.flight_time_s - g.hold_time_s < period:
-            raise InputError(
-                "guidance.flight_time_s",
-                "closed loop needs flight_time_s - hold_time_s >= one guidance period "
-                f"({period:g} s)",
-                got=g.flight_time_s,
+                "guidance.thrust_margin",
+                f"must be < 1 - vehicle.min_thrust_N / vehicle.max_thrust_N ({top:g})",
+                got=g.thrust_margin,
             )
     if cfg.retarget.enabled:
-        last = closed_loop_settings(cfg).n_cycles / g.rate_hz
-        if not cfg.retarget.time_s <= last:
-            raise InputError(
-                "retarget.time_s",
-                f"must be <= {last:g} s (the last guidance re-solve; later decisions cannot "
-                "be flown)",
-                got=cfg.retarget.time_s,
-            )
         site = cfg.retarget.site_m
         if z0 < site[2] + tg.cutoff_altitude_m:
             raise InputError(
                 "retarget.site_m",
                 "z must be <= initial.position_m z - target.cutoff_altitude_m",
                 got=site,
+            )
+    if closed and g.flight_time_s != "free":
+        check_closed_loop(cfg, float(g.flight_time_s))
+
+
+def check_closed_loop(cfg: LunarConfig, flight_time_s: float) -> None:
+    """Timing checks of a closed loop flown to cut-off at ``flight_time_s`` [s] (the
+    configured flight time, or the one chosen for a free ``t_f``); raises :class:`InputError`."""
+    g = cfg.guidance
+    field = "guidance.flight_time_s"
+    what = "" if g.flight_time_s != "free" else f" (chosen free flight time {flight_time_s:g} s)"
+    period = 1.0 / g.rate_hz
+    if g.hold_time_s >= flight_time_s:
+        raise InputError("guidance.hold_time_s", f"must be < {field}{what}", got=g.hold_time_s)
+    if flight_time_s - g.hold_time_s < period:
+        raise InputError(
+            field,
+            "closed loop needs flight_time_s - hold_time_s >= one guidance period "
+            f"({period:g} s){what}",
+            got=g.flight_time_s,
+        )
+    if cfg.retarget.enabled:
+        last = closed_loop_settings(cfg, flight_time_s).n_cycles / g.rate_hz
+        if not cfg.retarget.time_s <= last:
+            raise InputError(
+                "retarget.time_s",
+                f"must be <= {last:g} s (the last guidance re-solve; later decisions cannot "
+                f"be flown){what}",
+                got=cfg.retarget.time_s,
             )
 
 
@@ -315,11 +336,38 @@ def constrained_guidance(cfg: LunarConfig) -> bool:
     )
 
 
-def closed_loop_settings(cfg: LunarConfig) -> ClosedLoopSettings:
-    """Closed-loop settings derived from the configuration."""
-    g = cfg.guidance
-    return ClosedLoopSettings(
-        flight_time_s=g.flight_time_s,
+def closed_loop_settings(
+    cfg: LunarConfig, flight_time_s: float | None = None
+) -> ClosedLoopSettings:
+    """Closed-loop settings derived from the configuration.
+
+    ``flight_time_s`` [s] overrides ``guidance.flight_time_s`` (required when it is
+    ``"free"``: pass :func:`closed_loop_flight_time`). With the constrained guidance
+    (:func:`constrained_guidance`) the settings carry a
+    :class:`~softlanding.lunar.descent_loop.DescentGuidance` and the truth engine the
+    vehicle's thrust range ``[min_thrust_N, max_thrust_N]``; the energy guidance's settings are
+    unchanged (truth thrust unlimited, as before)."""
+    g, v = cfg.guidance, cfg.vehicle
+    tf = g.flight_time_s if flight_time_s is None else flight_time_s
+    if tf == "free":
+        raise ValueError("a free guidance.flight_time_s needs flight_time_s (the chosen one)")
+    extra: dict[str, Any] = {}
+    if constrained_guidance(cfg):
+        extra = {
+            "max_thrust_N": v.max_thrust_N,
+            "min_thrust_N": v.min_thrust_N,
+            "descent": DescentGuidance(
+                objective=g.objective,
+                thrust_min_N=v.min_thrust_N,
+                thrust_max_N=v.max_thrust_N,
+                thrust_margin=g.thrust_margin,
+                pointing_limit_deg=g.pointing_limit_deg,
+                glide_slope_deg=g.glide_slope_deg,
+                max_speed_mps=g.max_speed_mps,
+            ),
+        }
+    settings = ClosedLoopSettings(
+        flight_time_s=float(tf),
         steps=g.closed_loop_steps,
         guidance_period_s=1.0 / g.rate_hz,
         hold_time_s=g.hold_time_s,
@@ -336,3 +384,42 @@ def closed_loop_settings(cfg: LunarConfig) -> ClosedLoopSettings:
         max_thrust_N=math.inf,
         dry_mass_kg=cfg.vehicle.dry_mass_kg,
     )
+    return dataclasses.replace(settings, **extra) if extra else settings
+
+
+def closed_loop_reference(cfg: LunarConfig, params: Any) -> DescentSolution:
+    """The constrained closed loop's reference: the open-loop solve of its first cycle's
+    problem (nominal initial state, ``guidance.steps`` intervals, thrust bounds
+    ``[T_min, (1 - thrust_margin) T_max]``, the configured limits and flight time, fixed or
+    free), by :func:`softlanding.lunar.descent.solve_descent` with ``params`` (LanderParams)."""
+    g, v, tg = cfg.guidance, cfg.vehicle, cfg.target
+    return solve_descent(
+        x0=[*cfg.initial.position_m, *cfg.initial.velocity_mps, v.mass_kg],
+        site_m=tg.site_m,
+        cutoff_altitude_m=tg.cutoff_altitude_m,
+        flight_time_s=g.flight_time_s,
+        steps=g.steps,
+        params=params,
+        thrust_min_N=v.min_thrust_N,
+        thrust_max_N=v.max_thrust_N * (1.0 - g.thrust_margin),
+        dry_mass_kg=v.dry_mass_kg,
+        objective=g.objective,
+        pointing_limit_deg=g.pointing_limit_deg,
+        glide_slope_deg=g.glide_slope_deg,
+        max_speed_mps=g.max_speed_mps,
+        t_bracket_s=tuple(g.flight_time_bracket_s) if g.flight_time_bracket_s else None,
+        position_tol_m=g.position_tol_m,
+        velocity_tol_mps=g.velocity_tol_mps,
+    )
+
+
+def closed_loop_flight_time(cfg: LunarConfig, reference: DescentSolution | None = None) -> float:
+    """Flight time [s] the closed loop flies: ``guidance.flight_time_s``, or for ``"free"``
+    the reference's optimum (:func:`closed_loop_reference`) rounded to 0.01 s
+    (:func:`softlanding.lunar.descent_loop.chosen_flight_time`)."""
+    ft = cfg.guidance.flight_time_s
+    if ft != "free":
+        return float(ft)
+    if reference is None:
+        raise ValueError("a free flight time needs the reference solve")
+    return chosen_flight_time(reference.flight_time_s)

@@ -169,12 +169,16 @@ def solve_descent(
     scan: int = 9,
     refinements: int = 4,
     diagnose: bool = True,
-) -> DescentSolution:
+    compiled_call: bool = False,
+) -> DescentSolution | Any:
     """Solve the constrained guidance problem once (open loop), jit-compiled.
 
     ``flight_time_s`` is a number [s] or ``"free"`` (searched in ``t_bracket_s``, default
     :func:`flight_time_bracket`). Limits set to ``None`` are off. Returns a
-    :class:`DescentSolution`; check ``converged``.
+    :class:`DescentSolution`; check ``converged``. With ``compiled_call=True`` (benchmarks)
+    it returns instead a zero-argument callable that runs the compiled solve alone, on
+    arguments already on the device, and waits for it: the time of the solver without the
+    Python-side preparation and checks around it.
     """
     x0 = np.asarray(x0, dtype=float)
     site = np.asarray(site_m, dtype=float)
@@ -237,6 +241,19 @@ def solve_descent(
                       path_tol)  # fmt: skip
             return jax.device_get(res), None
 
+    if compiled_call:
+        if free:
+            args = (np.float64(t0), np.float64(bracket[0]), np.float64(bracket[1]), x0, y_target,
+                    np.float64(1.0), dparams(thrust_min_N, thrust_max_N, True, True), tol,
+                    np.float64(cosp), u_hover, path_tol)  # fmt: skip
+            call = fn
+        else:
+            args = (t_grid, x0, u_guess, y_target, np.ones(N),
+                    dparams(thrust_min_N, thrust_max_N, True, True), tol, np.float64(cosp),
+                    path_tol)  # fmt: skip
+            call = fn1
+        dev = jax.device_put(args)
+        return lambda: jax.block_until_ready(call(*dev))
     res, extra = run(thrust_min_N, thrust_max_N, cosp)
     status = CStatus(int(res.status)).name.lower()
     xs = np.asarray(res.x)

@@ -8,6 +8,17 @@ rate on the truth model). The nominal vehicle config is the lunar
 come from :func:`softlanding.lunar.config.closed_loop_settings`, with the truth thrust limited to
 ``nominal.vehicle.max_thrust_N`` (a dispersed run may saturate the engine).
 
+With the constrained guidance (issue 13: ``nominal.guidance.objective = "fuel"``, a minimum
+thrust, a free flight time or a pointing/glide-slope/speed limit) every run re-solves the
+constrained problem (:mod:`softlanding.lunar.descent_loop`) and the truth engine is held in
+``[min_thrust_N, max_thrust_N]``. A free flight time is chosen once for the campaign, by the
+open-loop solve on the *nominal* initial state
+(:func:`softlanding.lunar.config.closed_loop_reference`), and every dispersed run flies it;
+an infeasible nominal is refused when the campaign is loaded (naming ``nominal.<field>``). A
+run whose guidance reports ``infeasible`` at its first solve to a site (t = 0, or the first
+solve after its re-targeting decision) has status ``guidance_infeasible``, which is never a
+success.
+
 Parameters (defaults and their sources: ``docs/assumptions.md``)
 --------------------------------------------------------------------------
 initial state ``r0_{x,y,z}_m``, ``v0_{x,y,z}_mps``; ``m0_kg``; truth ``isp_s``;
@@ -45,7 +56,15 @@ from softlanding.lunar.closed_loop import (
     LandingStatus,
     simulate_closed_loop_trace,
 )
-from softlanding.lunar.config import LunarConfig, check_config, closed_loop_settings
+from softlanding.lunar.config import (
+    LunarConfig,
+    check_closed_loop,
+    check_config,
+    closed_loop_flight_time,
+    closed_loop_reference,
+    closed_loop_settings,
+    constrained_guidance,
+)
 from softlanding.lunar.model import free_fall, make_params
 from softlanding.montecarlo.adapter import Adapter, Outcome, Parameter
 
@@ -145,12 +164,43 @@ STATUS_NAMES = {int(s): s.name.lower() for s in LandingStatus}
 
 
 def settings_of(cfg: LunarConfig):
-    """Closed-loop settings of the nominal config (truth thrust limited to the engine's)."""
+    """Closed-loop settings of the nominal config (truth thrust limited to the engine's; a
+    free flight time chosen by the reference solve on the nominal initial state)."""
     try:
         check_config(cfg, closed_loop=True)  # campaigns always fly the closed loop
+        if not constrained_guidance(cfg):
+            return dataclasses.replace(
+                closed_loop_settings(cfg), max_thrust_N=cfg.vehicle.max_thrust_N
+            )
+        tf = cfg.guidance.flight_time_s
+        if tf == "free":
+            lp = make_params(cfg.vehicle.isp_s, cfg.guidance.gravity)
+            ref = _reference(cfg.model_dump_json(), cfg, lp)
+            if ref.status == "infeasible":
+                field, _, rest = ref.message.partition(" ")
+                field = field.rstrip(":")
+                if "." not in field:
+                    field, rest = "guidance.flight_time_s", ref.message
+                raise InputError(field, f"infeasible: {rest.lstrip('= ').strip()}")
+            if not ref.converged:
+                raise InputError(
+                    "guidance.flight_time_s", f"the free flight time solve: {ref.message}"
+                )
+            tf = closed_loop_flight_time(cfg, ref)
+        check_closed_loop(cfg, float(tf))
+        return closed_loop_settings(cfg, float(tf))
     except InputError as err:
         raise InputError(f"nominal.{err.field}", err.message, got=err.got) from None
-    return dataclasses.replace(closed_loop_settings(cfg), max_thrust_N=cfg.vehicle.max_thrust_N)
+
+
+_REFERENCES: dict[str, Any] = {}
+
+
+def _reference(key: str, cfg: LunarConfig, lp: Any):
+    """:func:`closed_loop_reference` once per nominal config (validation and build share it)."""
+    if key not in _REFERENCES:
+        _REFERENCES[key] = closed_loop_reference(cfg, lp)
+    return _REFERENCES[key]
 
 
 def build(cfg: LunarConfig):
