@@ -546,23 +546,29 @@ def make_constrained_solve(
                     fuzz = 1e-13 * (1.0 + jnp.abs(g))
                     return g_t >= g + 1e-4 * (r @ (nu_t - nu)) - fuzz
 
+                def trial(nu_t):
+                    un = primal(nu_t, Bs, lo, hi, kappa, uref)
+                    return dual_value(nu_t, un, Bs, u, e, kappa, uref), un
+
                 def ls_cond(lc):
-                    j, a, gn, nt = lc
+                    j, a, gn, _, nt = lc
                     return (j < opt.line_search_steps) & ~accept(a, nt, gn)
 
                 def ls_body(lc):
-                    j, a, _, _ = lc
+                    j, a, _, _, _ = lc
                     a = 0.5 * a
                     nu_t = proj(nu + a * step)
-                    return j + 1, a, gval(nu_t), nu_t
+                    return j + 1, a, *trial(nu_t), nu_t
 
                 nu1 = proj(nu + step)
-                j, a, g1, nu_t = jax.lax.while_loop(
-                    ls_cond, ls_body, (jnp.int32(0), jnp.float64(1.0), gval(nu1), nu1)
+                j, a, g1, u_t, nu_t = jax.lax.while_loop(
+                    ls_cond, ls_body, (jnp.int32(0), jnp.float64(1.0), *trial(nu1), nu1)
                 )
                 accepted = accept(a, nu_t, g1) & jnp.isfinite(g1)
                 nu_n = jnp.where(accepted, nu_t, nu)
-                r_n, _ = resid(nu_n)
+                # the residual at the accepted point from the trial's minimiser (no second
+                # evaluation); unchanged when the step is rejected
+                r_n = jnp.where(accepted, e + jnp.einsum("kpm,km,k->p", Bs, u_t - u, dt), r)
                 g_n = jnp.where(accepted, g1, g)
                 delta_n = jnp.where(accepted & (j == 0), delta * 0.1, delta * 10.0)
                 delta_n = jnp.clip(delta_n, 1e-10, 1e12)
