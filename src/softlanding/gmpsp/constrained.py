@@ -131,9 +131,10 @@ times have no fuel and a golden section that counts them as infinite breaks when
 window is narrow. The search therefore evaluates ``scan`` flight times per round (``lax.map``),
 geometrically spaced over the bracket (a derived bracket, e.g. Açıkmeşe & Ploen 2007 eq. (55),
 spans two decades while the optimum sits near its short end), keeps the best *converged* one
-and the window of converged scan points, then refines on ``scan`` equally spaced points between
-the neighbours of the best point, ``refinements`` times (each round after the first shrinks the
-bracket by ``2 / (scan - 1)``; infeasible points lose, converged ones compete).
+and the window of converged scan points, then refines on ``scan`` equally spaced points strictly
+between the neighbours of the best point (the ends are already solved), ``refinements`` times
+(default 3; each round after the first shrinks the bracket by ``2 / (scan + 1)``, 0.2 for 9
+points, to about 0.06 s on the cases here; infeasible points lose, converged ones compete).
 With no converged point the result is ``INFEASIBLE``. Everything is one jitted function.
 
 Status: :class:`CStatus` ``CONVERGED`` (a solution), ``MAX_ITERATIONS``, ``INFEASIBLE``,
@@ -761,7 +762,7 @@ def make_free_time_solve(
     options: COptions = COptions(),
     steps: int = 100,
     scan: int = 9,
-    refinements: int = 4,
+    refinements: int = 3,
 ) -> Callable[..., FreeTimeResult]:
     """Pure free-final-time solve (see the module docstring).
 
@@ -810,14 +811,15 @@ def make_free_time_solve(
         lo = grid0[jnp.maximum(i - 1, 0)]
         hi = grid0[jnp.minimum(i + 1, S - 1)]
         for _ in range(int(refinements)):
-            grid = jnp.linspace(lo, hi, S)
+            # interior points only: the bracket's ends were solved by the previous round
+            grid = jnp.linspace(lo, hi, S + 2)[1:-1]
             c, r = batch(grid)
             j = jnp.argmin(c)
             better = c[j] < best_c
             best_t = jnp.where(better, grid[j], best_t)
             best_r = jax.tree.map(functools.partial(_pick, better=better, j=j), r, best_r)
             best_c = jnp.where(better, c[j], best_c)
-            h = (hi - lo) / (S - 1)
+            h = (hi - lo) / (S + 1)
             lo = jnp.maximum(best_t - h, t_low)
             hi = jnp.minimum(best_t + h, t_high)
         none = ~jnp.isfinite(best_c)

@@ -167,7 +167,7 @@ def solve_descent(
     t0: float = 0.0,
     options: COptions = DEFAULT_OPTIONS,
     scan: int = 9,
-    refinements: int = 4,
+    refinements: int = 3,
     diagnose: bool = True,
     compiled_call: bool = False,
 ) -> DescentSolution | Any:
