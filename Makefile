@@ -57,7 +57,8 @@ test-docs: $(STAMP)
 # CI near its 30-minute aim; `make test-lowest-full` runs the whole suite there (9-37 min on
 # 2 cores, with and without warm compile caches; it passed on jax/jaxlib 0.7.0 at 5c93d91,
 # 2026-12-18: 588 passed, 1 skipped (RotorPy, not in that environment), 629 s).
-LOWEST_TESTS ?= tests/core tests/gmpsp/test_jacobian_pass.py tests/montecarlo/test_campaign_hash.py \
+LOWEST_TESTS ?= tests/core tests/gmpsp/test_jacobian_pass.py tests/gmpsp/test_constrained.py \
+	tests/montecarlo/test_campaign_hash.py \
 	tests/montecarlo/test_batch_layout.py
 test-lowest: $(STAMP_LOW)
 	MPLBACKEND=Agg $(VENV_LOW)/bin/python -m pytest -q $(LOWEST_TESTS)
