@@ -472,9 +472,10 @@ def make_constrained_solve(
                 un = primal(nu, Bs, lo, hi, kappa, uref)
                 return e + jnp.einsum("kpm,km,k->p", Bs, un - u, dt), un
 
-            def gval(nu):
-                un = primal(nu, Bs, lo, hi, kappa, uref)
-                return dual_value(nu, un, Bs, u, e, kappa, uref)
+            def trial(nu_t):
+                """Dual value at ``nu_t`` and its pointwise minimiser."""
+                un = primal(nu_t, Bs, lo, hi, kappa, uref)
+                return dual_value(nu_t, un, Bs, u, e, kappa, uref), un
 
             def pgrad(nu, r):
                 return jnp.where(live, jnp.where(bounded, jnp.maximum(nu + r, 0.0) - nu, r), 0.0)
@@ -515,7 +516,7 @@ def make_constrained_solve(
             ub = ub + 1e-9 * jnp.abs(ub)
 
             r0, _ = resid(nu0)
-            g0 = gval(nu0)
+            g0 = trial(nu0)[0]
             c0 = (jnp.int32(0), nu0, r0, g0, jnp.float64(1e-6), ~small(nu0, r0) & ~(g0 > ub))
 
             def cond(c):
@@ -546,10 +547,6 @@ def make_constrained_solve(
                     # Newton steps on rounding noise (seen as 150-step stalls)
                     fuzz = 1e-13 * (1.0 + jnp.abs(g))
                     return g_t >= g + 1e-4 * (r @ (nu_t - nu)) - fuzz
-
-                def trial(nu_t):
-                    un = primal(nu_t, Bs, lo, hi, kappa, uref)
-                    return dual_value(nu_t, un, Bs, u, e, kappa, uref), un
 
                 def ls_cond(lc):
                     j, a, gn, _, nt = lc

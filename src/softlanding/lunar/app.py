@@ -24,7 +24,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from softlanding.core.errors import InputError
 from softlanding.io.run_folder import (
     RunFolder,
     RunLock,
@@ -48,7 +47,7 @@ from softlanding.lunar.config import (
     constrained_guidance,
     landing_criteria,
 )
-from softlanding.lunar.descent import solve_descent
+from softlanding.lunar.descent import infeasible_input_error, solve_descent
 from softlanding.lunar.feasibility import check_feasible, flight_time_search
 from softlanding.lunar.guidance import (
     resimulate,
@@ -163,48 +162,13 @@ def _run_locked(cfg: LunarConfig, out: Path | str, echo: Callable[[str], Any]) -
 
     if closed:
         settings = closed_loop_settings(cfg)
-        disp = nominal_dispersion(
-            position_m=cfg.initial.position_m,
-            velocity_mps=cfg.initial.velocity_mps,
-            mass_kg=veh.mass_kg,
-            isp_s=veh.isp_s,
-            site_m=tg.site_m,
-            retarget_time_s=cfg.retarget.time_s if cfg.retarget.enabled else math.inf,
-            retarget_site_m=cfg.retarget.site_m if cfg.retarget.enabled else tg.site_m,
-        )
-        t0 = time.perf_counter()
-        outc, tr = make_closed_loop(settings, trace=True)(disp, None)
-        jax.block_until_ready(outc)
-        cl_wall = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        jax.block_until_ready(make_closed_loop(settings, trace=True)(disp, None))
-        cl_run = time.perf_counter() - t0
+        outc, tr, summary["closed_loop"] = _fly_closed_loop(cfg, settings)
         xs = np.asarray(tr.x)
         site_force = np.asarray(outc.site_m)
         target = np.asarray(_target_output(site_force, tg.cutoff_altitude_m))
-        n_solves = int(np.asarray(tr.solve_status).size)
-        cl_ok = bool(outc.all_converged) and int(outc.status) == LandingStatus.LANDED
-        summary["closed_loop"] = {
-            "status": LandingStatus(int(outc.status)).name.lower(),
-            "all_converged": bool(outc.all_converged),
-            "solves": n_solves,
-            "failed_solves": int(outc.n_failed_solves),
-            "iterations_total": int(outc.iterations_total),
-            "guidance_rate_hz": g.rate_hz,
-            "steps_per_solve": settings.steps,
-            "run_time_s": cl_run,
-            "compile_time_s": max(cl_wall - cl_run, 0.0),
-            "retargeted": bool(outc.retargeted),
-        }
-        if not cl_ok:
-            summary["status"] = "closed_loop_" + LandingStatus(int(outc.status)).name.lower()
-            summary["converged"] = False
-            summary.update(_null_solution(cfg))
-            _write(out, cfg, summary, None, echo)
-            _flush(echo, lines)
-            echo(f"  closed loop failed: {summary['status']} (see summary.json)")
-            echo(verdict_line(False, summary["criteria_detail"]))
-            return summary
+        n_solves = summary["closed_loop"]["solves"]
+        if not _closed_loop_ok(outc):
+            return _closed_loop_failed(cfg, out, summary, outc, lines, echo)
         t_nodes = np.asarray(tr.t)
         r_nodes, v_nodes, m_nodes = xs[:, 0:3], xs[:, 3:6], xs[:, 6]
         thrust_nodes = np.asarray(tr.thrust)
@@ -419,14 +383,63 @@ def _run_constrained(cfg: LunarConfig, out: Path | str, params: Any, echo) -> di
     return summary
 
 
+def _fly_closed_loop(cfg: LunarConfig, settings: Any) -> tuple[Any, Any, dict[str, Any]]:
+    """Fly the configured landing (nominal truth, re-targeting if enabled) in the closed loop
+    of ``settings``, twice (compilation, then a timed run); returns the outcomes, the trace and
+    the ``closed_loop`` block of ``summary.json``."""
+    g, veh, tg = cfg.guidance, cfg.vehicle, cfg.target
+    disp = nominal_dispersion(
+        position_m=cfg.initial.position_m,
+        velocity_mps=cfg.initial.velocity_mps,
+        mass_kg=veh.mass_kg,
+        isp_s=veh.isp_s,
+        site_m=tg.site_m,
+        retarget_time_s=cfg.retarget.time_s if cfg.retarget.enabled else math.inf,
+        retarget_site_m=cfg.retarget.site_m if cfg.retarget.enabled else tg.site_m,
+    )
+    fly = make_closed_loop(settings, trace=True)
+    t0 = time.perf_counter()
+    outc, tr = jax.block_until_ready(fly(disp, None))
+    cl_wall = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    jax.block_until_ready(fly(disp, None))
+    cl_run = time.perf_counter() - t0
+    block = {
+        "status": LandingStatus(int(outc.status)).name.lower(),
+        "all_converged": bool(outc.all_converged),
+        "solves": int(np.asarray(tr.solve_status).size),
+        "failed_solves": int(outc.n_failed_solves),
+        "iterations_total": int(outc.iterations_total),
+        "guidance_rate_hz": g.rate_hz,
+        "steps_per_solve": settings.steps,
+        "run_time_s": cl_run,
+        "compile_time_s": max(cl_wall - cl_run, 0.0),
+        "retargeted": bool(outc.retargeted),
+    }
+    return outc, tr, block
+
+
+def _closed_loop_ok(outc: Any) -> bool:
+    """Every solve converged and the lander landed."""
+    return bool(outc.all_converged) and int(outc.status) == LandingStatus.LANDED
+
+
+def _closed_loop_failed(cfg, out, summary: dict, outc: Any, lines, echo) -> dict:
+    """Write the summary of a failed closed loop (no solution) and say so."""
+    summary["status"] = "closed_loop_" + LandingStatus(int(outc.status)).name.lower()
+    summary["converged"] = False
+    summary.update(_null_solution(cfg))
+    _write(out, cfg, summary, None, echo)
+    _flush(echo, lines)
+    echo(f"  closed loop failed: {summary['status']} (see summary.json)")
+    echo(verdict_line(False, summary["criteria_detail"]))
+    return summary
+
+
 def _raise_if_infeasible(sol: Any) -> None:
     """An infeasible constrained solve is bad input: one line naming the binding field."""
     if sol.status == "infeasible":
-        field, _, rest = sol.message.partition(" ")
-        field = field.rstrip(":")
-        if "." not in field or not field.replace("_", "").replace(".", "").isalnum():
-            field, rest = "guidance.flight_time_s", sol.message
-        raise InputError(field, f"infeasible: {rest.lstrip('= ').strip()}")
+        raise infeasible_input_error(sol)
 
 
 def _flown_violation(cfg: LunarConfig, r, v, thrust, m, site) -> dict[str, float]:
@@ -507,48 +520,13 @@ def _run_constrained_closed(cfg: LunarConfig, out: Path | str, params: Any, echo
     check_closed_loop(cfg, tf)
     summary["flight_time_s"] = tf
     settings = closed_loop_settings(cfg, tf)
-    disp = nominal_dispersion(
-        position_m=cfg.initial.position_m,
-        velocity_mps=cfg.initial.velocity_mps,
-        mass_kg=veh.mass_kg,
-        isp_s=veh.isp_s,
-        site_m=tg.site_m,
-        retarget_time_s=cfg.retarget.time_s if cfg.retarget.enabled else math.inf,
-        retarget_site_m=cfg.retarget.site_m if cfg.retarget.enabled else tg.site_m,
-    )
-    fly = make_closed_loop(settings, trace=True)
-    t0 = time.perf_counter()
-    outc, tr = jax.block_until_ready(fly(disp, None))
-    cl_wall = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    jax.block_until_ready(fly(disp, None))
-    cl_run = time.perf_counter() - t0
-    status = LandingStatus(int(outc.status))
-    n_solves = int(np.asarray(tr.solve_status).size)
-    summary["closed_loop"] = {
-        "status": status.name.lower(),
-        "all_converged": bool(outc.all_converged),
-        "solves": n_solves,
-        "failed_solves": int(outc.n_failed_solves),
-        "infeasible_solves": int(outc.n_infeasible_solves),
-        "iterations_total": int(outc.iterations_total),
-        "guidance_rate_hz": g.rate_hz,
-        "steps_per_solve": settings.steps,
-        "run_time_s": cl_run,
-        "compile_time_s": max(cl_wall - cl_run, 0.0),
-        "retargeted": bool(outc.retargeted),
-    }
-    summary["solve_time_s"] = cl_run / n_solves
+    outc, tr, summary["closed_loop"] = _fly_closed_loop(cfg, settings)
+    summary["closed_loop"]["infeasible_solves"] = int(outc.n_infeasible_solves)
+    n_solves = summary["closed_loop"]["solves"]
+    summary["solve_time_s"] = summary["closed_loop"]["run_time_s"] / n_solves
     summary["compile_time_s"] = summary["closed_loop"]["compile_time_s"]
-    if not (bool(outc.all_converged) and status == LandingStatus.LANDED):
-        summary["status"] = "closed_loop_" + status.name.lower()
-        summary["converged"] = False
-        summary.update(_null_solution(cfg))
-        _write(out, cfg, summary, None, echo)
-        _flush(echo, lines)
-        echo(f"  closed loop failed: {summary['status']} (see summary.json)")
-        echo(verdict_line(False, summary["criteria_detail"]))
-        return summary
+    if not _closed_loop_ok(outc):
+        return _closed_loop_failed(cfg, out, summary, outc, lines, echo)
     xs = np.asarray(tr.x)
     site = np.asarray(outc.site_m)
     target = np.asarray(_target_output(site, tg.cutoff_altitude_m))

@@ -40,6 +40,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from softlanding.core.errors import InputError
 from softlanding.gmpsp import Problem
 from softlanding.gmpsp.constrained import (
     ConstrainedProblem,
@@ -333,6 +334,16 @@ def solve_descent(
         window_s=window,
         solves=solves,
     )
+
+
+def infeasible_input_error(sol: DescentSolution) -> InputError:
+    """The :class:`~softlanding.core.errors.InputError` of an infeasible solve: the field its
+    message names first (``guidance.flight_time_s`` when it names none) and the rest."""
+    field, _, rest = sol.message.partition(" ")
+    field = field.rstrip(":")
+    if "." not in field or not field.replace("_", "").replace(".", "").isalnum():
+        field, rest = "guidance.flight_time_s", sol.message
+    return InputError(field, f"infeasible: {rest.lstrip('= ').strip()}")
 
 
 def _diagnose(

@@ -44,6 +44,7 @@ table of the campaign overrides them per outcome.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from typing import Any
 
@@ -65,6 +66,7 @@ from softlanding.lunar.config import (
     closed_loop_settings,
     constrained_guidance,
 )
+from softlanding.lunar.descent import infeasible_input_error
 from softlanding.lunar.model import free_fall, make_params
 from softlanding.montecarlo.adapter import Adapter, Outcome, Parameter
 
@@ -174,14 +176,9 @@ def settings_of(cfg: LunarConfig):
             )
         tf = cfg.guidance.flight_time_s
         if tf == "free":
-            lp = make_params(cfg.vehicle.isp_s, cfg.guidance.gravity)
-            ref = _reference(cfg.model_dump_json(), cfg, lp)
+            ref = _reference(cfg.model_dump_json())
             if ref.status == "infeasible":
-                field, _, rest = ref.message.partition(" ")
-                field = field.rstrip(":")
-                if "." not in field:
-                    field, rest = "guidance.flight_time_s", ref.message
-                raise InputError(field, f"infeasible: {rest.lstrip('= ').strip()}")
+                raise infeasible_input_error(ref)
             if not ref.converged:
                 raise InputError(
                     "guidance.flight_time_s", f"the free flight time solve: {ref.message}"
@@ -193,14 +190,11 @@ def settings_of(cfg: LunarConfig):
         raise InputError(f"nominal.{err.field}", err.message, got=err.got) from None
 
 
-_REFERENCES: dict[str, Any] = {}
-
-
-def _reference(key: str, cfg: LunarConfig, lp: Any):
+@functools.lru_cache(maxsize=8)
+def _reference(cfg_json: str):
     """:func:`closed_loop_reference` once per nominal config (validation and build share it)."""
-    if key not in _REFERENCES:
-        _REFERENCES[key] = closed_loop_reference(cfg, lp)
-    return _REFERENCES[key]
+    cfg = LunarConfig.model_validate_json(cfg_json)
+    return closed_loop_reference(cfg, make_params(cfg.vehicle.isp_s, cfg.guidance.gravity))
 
 
 def build(cfg: LunarConfig):
