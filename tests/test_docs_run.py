@@ -81,6 +81,7 @@ OUTPUT_FOLDERS = {
     "lunar.md": "runs/nominal",
     "quadrotor.md": "runs/quad",
     "montecarlo.md": "runs/mc_lunar",
+    "divert.md": "runs/divert",
 }
 
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import softlanding
 
 SRC = Path(softlanding.__file__).parent
-APPS = {"softlanding.lunar.app", "softlanding.quadrotor.app"}
+APPS = {"softlanding.lunar.app", "softlanding.lunar.divert_app", "softlanding.quadrotor.app"}
 
 
 def _modules() -> dict[str, ast.Module]:

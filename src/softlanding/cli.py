@@ -4,7 +4,8 @@ Exit codes: 0 success (the run met its landing criteria; a Monte Carlo campaign 
 1 the run finished but its solver/simulation status is not a success (a lunar solve that did
 not converge; a quadrotor run that failed a landing criterion); 2 bad input (one line on
 stderr naming the field, nothing written); 3 (``lunar``) every solve converged but the
-landing did not meet ``[criteria]`` (summary.json: ``success: false``, ``criteria_detail``).
+landing did not meet ``[criteria]`` (summary.json: ``success: false``, ``criteria_detail``);
+3 (``divert-map``) the map was solved but no site of it is reachable (``success: false``).
 """
 
 from __future__ import annotations
@@ -36,6 +37,31 @@ SetOpt = Annotated[
         "--set", "-s", help="Override one key, KEY=VALUE (repeatable).", show_default=False
     ),
 ]
+
+
+SchedulerOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--scheduler",
+        help="Dask scheduler, tcp://HOST:PORT: the chunks run on its workers (default: in "
+        "this process, on the host devices).",
+    ),
+]
+ConnectTimeoutOpt = Annotated[
+    float,
+    typer.Option(
+        "--connect-timeout",
+        help="Seconds to reach the --scheduler and check that it is a Dask scheduler.",
+    ),
+]
+
+
+def _check_scheduler(scheduler: str | None, connect_timeout: float) -> None:
+    """The ``--scheduler`` and ``--connect-timeout`` checks (InputError naming the option)."""
+    if not (0.0 < connect_timeout <= 3600.0):
+        raise InputError("--connect-timeout", "must lie in (0, 3600] s", got=connect_timeout)
+    if scheduler is not None and "://" not in scheduler:
+        raise InputError("--scheduler", "must be an address like tcp://HOST:PORT", got=scheduler)
 
 
 def _configure() -> None:
@@ -156,17 +182,8 @@ def montecarlo(
     out: Annotated[
         Path | None, typer.Option("--out", help="Run folder (default: runs/mc_VEHICLE).")
     ] = None,
-    scheduler: Annotated[
-        str | None,
-        typer.Option("--scheduler", help="Dask scheduler, tcp://HOST:PORT (default: embedded)."),
-    ] = None,
-    connect_timeout: Annotated[
-        float,
-        typer.Option(
-            "--connect-timeout",
-            help="Seconds to reach the --scheduler and check that it is a Dask scheduler.",
-        ),
-    ] = 10.0,
+    scheduler: SchedulerOpt = None,
+    connect_timeout: ConnectTimeoutOpt = 10.0,
     chunk_size: Annotated[
         int | None, typer.Option("--chunk-size", help="Runs per vmap batch (overrides config).")
     ] = None,
@@ -197,12 +214,7 @@ def montecarlo(
             raise InputError("--chunk-size", "must be >= 1", got=chunk_size)
         if devices is not None and devices < 0:
             raise InputError("--devices", "must be >= 0", got=devices)
-        if not (0.0 < connect_timeout <= 3600.0):
-            raise InputError("--connect-timeout", "must lie in (0, 3600] s", got=connect_timeout)
-        if scheduler is not None and "://" not in scheduler:
-            raise InputError(
-                "--scheduler", "must be an address like tcp://HOST:PORT", got=scheduler
-            )
+        _check_scheduler(scheduler, connect_timeout)
         adapter = load_adapter(vehicle)
         sets = list(set_ or [])
         if runs is not None:
@@ -241,6 +253,47 @@ def montecarlo(
         _fail(err)
         return
     raise typer.Exit(code=0)
+
+
+@app.command("divert-map")
+def divert_map(
+    config: ConfigOpt = None,
+    set_: SetOpt = None,
+    out: Annotated[Path, typer.Option("--out", help="Run folder to write.")] = Path(
+        "runs/divert_map"
+    ),
+    scheduler: SchedulerOpt = None,
+    connect_timeout: ConnectTimeoutOpt = 10.0,
+    progress: Annotated[bool, typer.Option(help="Show the progress bar.")] = True,
+) -> None:
+    """Divert map: the landing solved to every site of a grid (docs/divert.md)."""
+    try:
+        _configure()
+        from softlanding.io.config import load_config
+        from softlanding.io.run_folder import RunLock
+        from softlanding.lunar.config import LunarConfig
+        from softlanding.lunar.divert_app import run_divert_map
+
+        _check_scheduler(scheduler, connect_timeout)
+        cfg = load_config(LunarConfig, config, set_ or [])
+        _enable_compile_cache()
+        client = None
+        if scheduler is not None:
+            from softlanding.montecarlo.dask_connect import connect
+
+            client = connect(scheduler, connect_timeout)
+        try:
+            with RunLock(out, echo=typer.echo):
+                summary = run_divert_map(cfg, out, echo=typer.echo, client=client,
+                                         progress=progress)  # fmt: skip
+                _report(out)
+        finally:
+            if client is not None:
+                client.close()
+    except InputError as err:
+        _fail(err)
+        return
+    raise typer.Exit(code=0 if summary["success"] else EXIT_CRITERIA)
 
 
 @app.command()

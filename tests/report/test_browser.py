@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import sys
 from pathlib import Path
@@ -24,7 +25,7 @@ from typer.testing import CliRunner
 from softlanding.cli import app
 
 sys.path.insert(0, str(Path(__file__).parent))
-from browser import image_stats, visit  # noqa: E402
+from browser import CHROMIUM_ARGS, TIMEOUT_MS, chromium_path, image_stats, visit  # noqa: E402
 
 runner = CliRunner()
 ROOT = Path(__file__).resolve().parents[2]
@@ -186,3 +187,87 @@ def test_run_outputs_keep_full_precision_and_clean_times(runs):
     with hist.open() as fh:
         header = next(csv.reader(fh))
     assert "adaptive_roll_error_deg" in header and "pid_noflap_z_m" in header
+
+
+# --------------------------------------------------------------------------- divert map
+
+#: Divert maps (energy guidance, small): a grid of 81 sites over +-1 km, part of it reachable
+#: (grey cells and the reachable boundary), and an explicit list of three sites (points).
+DIVERT = {
+    "grid": ["--set", "divert.half_width_m=1000", "--set", "divert.spacing_m=250"],
+    "list": ["--set", "divert.sites_m=[[100.0, 20.0, 0.0], [150.0, 0.0, 0.0], [60.0, -40.0, 0.0]]"],
+}
+
+#: Hover the map at (x, y) [m] and return the hover label's text (plotly's own hover code).
+HOVER_JS = """async ([x, y]) => {
+  const gd = document.getElementById('divert-map');
+  Plotly.Fx.unhover(gd);
+  await new Promise(r => setTimeout(r, 150));
+  Plotly.Fx.hover(gd, {xval: x, yval: y}, 'xy');
+  await new Promise(r => setTimeout(r, 150));
+  return Array.from(gd.querySelectorAll('.hovertext')).map(e => e.textContent).join(' / ');
+}"""
+
+
+@pytest.fixture(scope="module")
+def divert_runs(tmp_path_factory) -> dict[str, Path]:
+    base = tmp_path_factory.mktemp("divert_pages")
+    out = {k: base / k for k in DIVERT}
+    for k, sets in DIVERT.items():
+        _cli("divert-map", "--out", str(out[k]), "--no-progress", *sets)
+    return out
+
+
+def _hover_texts(page: Path, points: list[tuple[float, float]]) -> list[str]:
+    """The map's hover label at each point, in headless Chromium (as :func:`visit`)."""
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=chromium_path(), args=list(CHROMIUM_ARGS))
+        try:
+            tab = browser.new_page(viewport={"width": 1280, "height": 900})
+            tab.route(re.compile(r"^(https?|wss?|ftp)://"), lambda r: r.abort())
+            tab.goto(page.resolve().as_uri(), wait_until="load", timeout=TIMEOUT_MS)
+            tab.wait_for_function("() => document.querySelector('#divert-map .main-svg')",
+                                  timeout=TIMEOUT_MS)  # fmt: skip
+            return [tab.evaluate(HOVER_JS, list(p)) for p in points]
+        finally:
+            browser.close()
+
+
+@pytest.mark.parametrize("kind", sorted(DIVERT))
+def test_divert_map_page_renders(divert_runs, tmp_path, kind):
+    import pandas as pd
+
+    page = divert_runs[kind] / "report.html"
+    summary = json.loads((divert_runs[kind] / "summary.json").read_text())
+    shot = tmp_path / "map.png"
+    v = visit(page, shot, clip_selector="#divert-map")
+    _check_common(v, page)
+    f = v.facts
+    assert f["kind"] == "divert_map" and f["verdict"] == "pass"
+    assert f"{summary['feasible_sites']} of {summary['sites']} candidate sites" in f["verdictText"]
+    plot = _plot(f, "divert-map")
+    assert plot["svg"] > 0 and plot["traces"] >= 3, plot
+    assert f["cards"] >= 8
+    assert [fig["stem"] for fig in f["figures"]] == ["divert_map"]
+    if kind == "grid":
+        _nonblank(shot)  # the heat map fills the plot
+    else:  # three points on white
+        st = image_stats(shot)
+        assert st["std"] > 10.0 and st["colors"] > 30, st
+    t = pd.read_parquet(divert_runs[kind] / "divert_map.parquet")
+    marked = {(summary["cheapest_site"]["x_m"], summary["cheapest_site"]["y_m"]),
+              tuple(summary["target_site_m"][:2])}  # fmt: skip
+    ok = next(r for r in t[t.feasible].itertuples() if (r.x_m, r.y_m) not in marked)
+    points = [(float(ok.x_m), float(ok.y_m))]
+    if kind == "grid":
+        bad = t[~t.feasible].iloc[0]
+        points.append((float(bad.x_m), float(bad.y_m)))
+    texts = _hover_texts(page, points)
+    assert "status converged" in texts[0], texts
+    assert f"propellant {ok.fuel_kg:.4g} kg" in texts[0], texts
+    assert f"peak thrust {ok.peak_thrust_N:.4g} N" in texts[0], texts
+    if kind == "grid":
+        assert "status infeasible" in texts[1] and "not reachable" in texts[1], texts
+    assert page.stat().st_size < 6_000_000

@@ -34,6 +34,8 @@ from softlanding.io.run_folder import (
 from softlanding.io.verdict import verdict_line
 from softlanding.lunar.closed_loop import (
     LandingStatus,
+    decision_cycle,
+    decision_state,
     make_closed_loop,
     nominal_dispersion,
 )
@@ -45,6 +47,7 @@ from softlanding.lunar.config import (
     closed_loop_reference,
     closed_loop_settings,
     constrained_guidance,
+    guidance_limits,
     landing_criteria,
 )
 from softlanding.lunar.descent import infeasible_input_error, solve_descent
@@ -53,6 +56,7 @@ from softlanding.lunar.guidance import (
     resimulate,
 )
 from softlanding.lunar.guidance import target_output as _target_output
+from softlanding.lunar.hazard_retarget import choose_site, hazard_of
 from softlanding.lunar.model import free_fall, gravity, make_params, tilt_deg
 from softlanding.lunar.runs import timed_solves
 from softlanding.lunar.trajectory import LandingTrajectory, with_free_fall
@@ -162,7 +166,7 @@ def _run_locked(cfg: LunarConfig, out: Path | str, echo: Callable[[str], Any]) -
 
     if closed:
         settings = closed_loop_settings(cfg)
-        outc, tr, summary["closed_loop"] = _fly_closed_loop(cfg, settings)
+        outc, tr, summary["closed_loop"], decision = _fly_closed_loop(cfg, settings)
         xs = np.asarray(tr.x)
         site_force = np.asarray(outc.site_m)
         target = np.asarray(_target_output(site_force, tg.cutoff_altitude_m))
@@ -175,12 +179,7 @@ def _run_locked(cfg: LunarConfig, out: Path | str, echo: Callable[[str], Any]) -
         phase = np.array(["powered"] * (len(t_nodes) - 1) + ["cutoff"], dtype=object)
         peak = float(np.max(np.linalg.norm(thrust_nodes, axis=1)))
         tilt = float(outc.cutoff_tilt_deg)
-        if cfg.retarget.enabled:
-            events = ((float(cfg.retarget.time_s), "re-targeting"),)
-            sites = (
-                ("initial site", np.asarray(tg.site_m)),
-                ("new site", np.asarray(cfg.retarget.site_m)),
-            )
+        events, sites = _events_and_sites(cfg, decision)
         lines.append(
             f"  closed loop: {n_solves} solves at {g.rate_hz:g} Hz, "
             f"{int(outc.iterations_total)} iterations, all converged"
@@ -189,6 +188,7 @@ def _run_locked(cfg: LunarConfig, out: Path | str, echo: Callable[[str], Any]) -
         t_nodes, r_nodes, v_nodes = t_grid, xf[:, 0:3], xf[:, 3:6]
         peak = ol_peak
         tilt = float(tilt_deg(u[-1]))
+        decision = None
 
     xN = np.concatenate([r_nodes[-1], v_nodes[-1]])
     err = xN - target
@@ -241,7 +241,7 @@ def _run_locked(cfg: LunarConfig, out: Path | str, echo: Callable[[str], Any]) -
             "criteria_detail": detail,
         }
     )
-    _write(out, cfg, summary, traj, echo)
+    _write(out, cfg, summary, traj, echo, decision)
     _flush(echo, lines)
     echo(
         f"  fuel {fuel:.3f} kg, terminal error {summary['terminal_position_error_m']:.2e} m / "
@@ -271,16 +271,8 @@ def _run_constrained(cfg: LunarConfig, out: Path | str, params: Any, echo) -> di
         "flight_time_s": ft,
         "steps": g.steps,
         "params": params,
-        "thrust_min_N": veh.min_thrust_N,
         "thrust_max_N": veh.max_thrust_N,
-        "dry_mass_kg": veh.dry_mass_kg,
-        "objective": g.objective,
-        "pointing_limit_deg": g.pointing_limit_deg,
-        "glide_slope_deg": g.glide_slope_deg,
-        "max_speed_mps": g.max_speed_mps,
-        "t_bracket_s": tuple(g.flight_time_bracket_s) if g.flight_time_bracket_s else None,
-        "position_tol_m": g.position_tol_m,
-        "velocity_tol_mps": g.velocity_tol_mps,
+        **guidance_limits(cfg),
     }
     t0 = time.perf_counter()
     sol = solve_descent(**kw)
@@ -395,10 +387,13 @@ def _fly_closed_loop(cfg: LunarConfig, settings: Any) -> tuple[Any, Any, dict[st
         isp_s=veh.isp_s,
         site_m=tg.site_m,
         retarget_time_s=cfg.retarget.time_s if cfg.retarget.enabled else math.inf,
-        retarget_site_m=cfg.retarget.site_m if cfg.retarget.enabled else tg.site_m,
+        retarget_site_m=cfg.retarget.site_m if cfg.retarget.site_m is not None else tg.site_m,
     )
     fly = make_closed_loop(settings, trace=True)
+    decision = None
     t0 = time.perf_counter()
+    if cfg.retarget.hazard_aware:  # the flight up to the decision, then the decision itself
+        disp, decision = _hazard_decision(cfg, settings, disp, fly)
     outc, tr = jax.block_until_ready(fly(disp, None))
     cl_wall = time.perf_counter() - t0
     t0 = time.perf_counter()
@@ -416,7 +411,40 @@ def _fly_closed_loop(cfg: LunarConfig, settings: Any) -> tuple[Any, Any, dict[st
         "compile_time_s": max(cl_wall - cl_run, 0.0),
         "retargeted": bool(outc.retargeted),
     }
-    return outc, tr, block
+    if decision is not None:
+        block["retargeted"] = block["retargeted"] and decision.site_m is not None
+        block["retarget"] = decision.summary()
+    return outc, tr, block, decision
+
+
+def _hazard_decision(cfg: LunarConfig, settings: Any, disp: Any, fly: Any) -> tuple[Any, Any]:
+    """``retarget.policy = "min_fuel_safe"``: fly without re-targeting to the decision cycle,
+    choose the cheapest safe reachable site from the navigated state there
+    (:func:`softlanding.lunar.hazard_retarget.choose_site`), and return the flight's
+    dispersion re-targeted to it (unchanged, no re-targeting, when there is none)."""
+    hazard = hazard_of(cfg)
+    first = disp._replace(retarget_time_s=math.inf)
+    _, tr0 = fly(first, None)
+    j, _ = decision_cycle(settings, cfg.retarget.time_s)
+    x_nav, t_j = decision_state(first, None, settings, tr0, j)
+    decision = choose_site(cfg, settings, np.asarray(x_nav), float(t_j), hazard,
+                           cfg.divert.chunk_size)  # fmt: skip
+    if decision.site_m is None:
+        return first, decision
+    return disp._replace(retarget_site_m=np.asarray(decision.site_m)), decision
+
+
+def _events_and_sites(cfg: LunarConfig, decision: Any) -> tuple[tuple, tuple]:
+    """Re-targeting events and the sites of a closed-loop run's figures: the configured new
+    site, or the one the hazard-aware decision chose (none when it chose none)."""
+    tg = cfg.target
+    new = cfg.retarget.site_m if decision is None else decision.site_m
+    if not cfg.retarget.enabled or new is None:
+        return (), (("site", np.asarray(tg.site_m)),)
+    return (
+        ((float(cfg.retarget.time_s), "re-targeting"),),
+        (("initial site", np.asarray(tg.site_m)), ("new site", np.asarray(new))),
+    )
 
 
 def _closed_loop_ok(outc: Any) -> bool:
@@ -520,7 +548,7 @@ def _run_constrained_closed(cfg: LunarConfig, out: Path | str, params: Any, echo
     check_closed_loop(cfg, tf)
     summary["flight_time_s"] = tf
     settings = closed_loop_settings(cfg, tf)
-    outc, tr, summary["closed_loop"] = _fly_closed_loop(cfg, settings)
+    outc, tr, summary["closed_loop"], decision = _fly_closed_loop(cfg, settings)
     summary["closed_loop"]["infeasible_solves"] = int(outc.n_infeasible_solves)
     n_solves = summary["closed_loop"]["solves"]
     summary["solve_time_s"] = summary["closed_loop"]["run_time_s"] / n_solves
@@ -537,14 +565,7 @@ def _run_constrained_closed(cfg: LunarConfig, out: Path | str, params: Any, echo
     err = xN - target
     fuel = float(veh.mass_kg - m_nodes[-1])
     peak = float(np.max(np.linalg.norm(thrust_nodes, axis=1)))
-    events: tuple[tuple[float, str], ...] = ()
-    sites: tuple[tuple[str, np.ndarray], ...] = (("site", np.asarray(tg.site_m)),)
-    if cfg.retarget.enabled:
-        events = ((float(cfg.retarget.time_s), "re-targeting"),)
-        sites = (
-            ("initial site", np.asarray(tg.site_m)),
-            ("new site", np.asarray(cfg.retarget.site_m)),
-        )
+    events, sites = _events_and_sites(cfg, decision)
     t_fall, r_td, v_td = (np.asarray(a) for a in free_fall(xN[:3], xN[3:], site[2], params))
     traj = LandingTrajectory(
         t=t_nodes,
@@ -589,7 +610,7 @@ def _run_constrained_closed(cfg: LunarConfig, out: Path | str, params: Any, echo
             "criteria_detail": detail,
         }
     )
-    _write(out, cfg, summary, traj, echo)
+    _write(out, cfg, summary, traj, echo, decision)
     lines.append(
         f"  closed loop: {n_solves} solves at {g.rate_hz:g} Hz, "
         f"{int(outc.iterations_total)} iterations, all converged"
@@ -642,12 +663,31 @@ def _write(
     summary: dict,
     traj: LandingTrajectory | None,
     echo: Callable[[str], Any],
+    decision: Any = None,
 ) -> None:
     from softlanding.plots.lunar import FIGURES
 
     figs = {}
     if traj is not None:
         figs = {name: fn(traj) for name, fn in FIGURES.items()}
+    if decision is not None:  # the hazard-aware re-targeting's map (issue 14)
+        from softlanding.plots.divert import divert_map_figure
+
+        dec = decision.summary()
+        figs["retarget_divert_map"] = divert_map_figure(
+            decision.table,
+            {
+                "target_site_m": list(cfg.target.site_m),
+                "divert_state": {"position_m": list(decision.state[:3])},
+                "divert_time_s": decision.time_s,
+                "chosen_site": None
+                if decision.site_m is None
+                else {"x_m": decision.site_m[0], "y_m": decision.site_m[1]},
+                "objective": cfg.guidance.objective,
+                "title": f"Hazard-aware re-targeting at t = {decision.time_s:g} s: {dec['status']}",
+            },
+            hazard=decision.table["safe"].to_numpy(),
+        )
     if is_run_folder(out):
         echo(f"  replacing the earlier run in {Path(out).resolve()}")
     with RunFolder(out) as tmp:  # stand-alone figures (no pyplot): nothing to close
@@ -655,5 +695,7 @@ def _write(
         (tmp / "config.json").write_text(json.dumps(cfg.model_dump(), indent=2) + "\n")
         if traj is not None:
             traj.to_frame().to_csv(tmp / "trajectory.csv", index=False)
-            for name, fig in figs.items():
-                fig.savefig(tmp / "figures" / f"{name}.png", dpi=110)
+        if decision is not None:
+            decision.table.to_parquet(tmp / "retarget_divert_map.parquet", index=False)
+        for name, fig in figs.items():
+            fig.savefig(tmp / "figures" / f"{name}.png", dpi=110)

@@ -399,6 +399,47 @@ def _interp_plan(t_old: jax.Array, u_old: jax.Array, t_new: jax.Array) -> jax.Ar
     return jax.vmap(lambda col: jnp.interp(mn, mo, col), in_axes=1, out_axes=1)(u_old)
 
 
+def navigated_state(params: Dispersion, key: Any, z: jax.Array, j: Any) -> jax.Array:
+    """The guidance's state ``(r [m], v [m/s], m_est [kg])`` at cycle ``j`` (a float64 cycle
+    number, as the loop counts them) from the truth ``z`` (8,): truth plus the navigation
+    biases, plus the cycle's white noise drawn from ``fold_in(key, j)`` when ``key`` is given,
+    and the on-board mass estimate."""
+    r = z[0:3] + params.nav_position_bias_m
+    v = z[3:6] + params.nav_velocity_bias_mps
+    if key is not None:
+        k = jax.random.fold_in(key, j)
+        n = jax.random.normal(k, (6,), dtype=jnp.float64)
+        r = r + params.nav_position_noise_m * n[0:3]
+        v = v + params.nav_velocity_noise_mps * n[3:6]
+    return jnp.concatenate([r, v, z[7:8]])
+
+
+def decision_cycle(settings: ClosedLoopSettings, time_s: Any) -> tuple[Any, Any]:
+    """The guidance cycle that first honours a decision at ``time_s`` [s] (the first re-solve
+    with ``t_j >= time_s``, ``j = 0 .. J``, ``J`` the final held plan) and whether there is one
+    (traceable in ``time_s``). Returns ``(j as float64, valid)``."""
+    J = settings.n_cycles
+    js = jnp.arange(J + 1, dtype=jnp.float64)
+    t = jnp.concatenate([js[:J] * float(settings.guidance_period_s),
+                         jnp.array([J * float(settings.guidance_period_s)])])  # fmt: skip
+    hit = t >= time_s
+    return jnp.argmax(hit).astype(jnp.float64), jnp.any(hit)
+
+
+def decision_state(
+    params: Dispersion, key: Any, settings: ClosedLoopSettings, trace: Trace, j: Any
+) -> tuple[jax.Array, jax.Array]:
+    """Navigated state (7,) and time [s] at guidance cycle ``j`` (float64, from
+    :func:`decision_cycle`) of a traced flight (:func:`simulate_closed_loop_trace`): the
+    truth at the start of that cycle, through :func:`navigated_state`. Traceable."""
+    sub = int(settings.truth_substeps)
+    z = jnp.asarray(trace.x)[(j * sub).astype(jnp.int32)]
+    J = settings.n_cycles
+    P = float(settings.guidance_period_s)
+    t = jnp.where(j >= J, J * P, j * P)
+    return navigated_state(params, key, z, j), t
+
+
 def _simulate(params: Dispersion, key: Any, settings: ClosedLoopSettings):
     require_x64("softlanding.lunar.closed_loop")
     s = settings
@@ -436,14 +477,7 @@ def _simulate(params: Dispersion, key: Any, settings: ClosedLoopSettings):
     )
 
     def navigate(z, j):
-        r = z[0:3] + params.nav_position_bias_m
-        v = z[3:6] + params.nav_velocity_bias_mps
-        if key is not None:
-            k = jax.random.fold_in(key, j)
-            n = jax.random.normal(k, (6,), dtype=jnp.float64)
-            r = r + params.nav_position_noise_m * n[0:3]
-            v = v + params.nav_velocity_noise_mps * n[3:6]
-        return jnp.concatenate([r, v, z[7:8]])
+        return navigated_state(params, key, z, j)
 
     def grid(t0, first):
         rest = jnp.linspace(0.0, 1.0, N) * (Tf - t0 - first)

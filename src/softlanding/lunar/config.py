@@ -23,6 +23,7 @@ import dataclasses
 import math
 from typing import Annotated, Any, Literal
 
+import numpy as np
 from pydantic import Field, model_validator
 
 from softlanding.core.errors import InputError
@@ -30,6 +31,7 @@ from softlanding.io.config import StrictModel
 from softlanding.lunar.closed_loop import ClosedLoopSettings
 from softlanding.lunar.descent import DescentSolution, solve_descent
 from softlanding.lunar.descent_loop import DescentGuidance, chosen_flight_time
+from softlanding.lunar.divert import DivertSpec
 from softlanding.lunar.model import R_MOON_M
 
 #: Lunar escape speed [m/s], 2.38 km/s (NASA Moon Fact Sheet).
@@ -122,22 +124,101 @@ class GuidanceConfig(StrictModel):
 
 
 class RetargetConfig(StrictModel):
-    """Re-targeting event (§3.1); off when both keys are absent."""
+    """Re-targeting event (§3.1); off when ``time_s`` is absent.
+
+    ``policy = "fixed"`` (default): at ``time_s`` the guidance aims at ``site_m`` (both keys or
+    neither). ``policy = "min_fuel_safe"`` (issue 14): at ``time_s`` the closed loop computes
+    the divert map (section ``divert``: its grid or ``sites_m``) from the navigated state over
+    the cells that ``hazard_map`` marks safe and aims at the cheapest reachable one; ``site_m``
+    is then chosen, not given (docs/divert.md, "Hazard-aware re-targeting")."""
 
     time_s: float | None = Field(None, ge=0.0)
     site_m: Position | None = None
+    policy: Literal["fixed", "min_fuel_safe"] = "fixed"
+    hazard_map: str | None = Field(None, description="safety raster, .png or .npy")
+    hazard_extent_m: (
+        Annotated[
+            list[Annotated[float, Field(ge=-R_MOON_M, le=R_MOON_M)]],
+            Field(min_length=4, max_length=4),
+        ]
+        | None
+    ) = Field(None, description="[x_min, x_max, y_min, y_max] of the raster [m]")
+    hazard_offset_m: Annotated[
+        list[Annotated[float, Field(ge=-1e5, le=1e5)]], Field(min_length=2, max_length=2)
+    ] = [0.0, 0.0]
+    safe_threshold: float = Field(0.5, description="a cell is safe when its value >= this")
 
     @model_validator(mode="after")
     def _both_or_none(self) -> RetargetConfig:
-        if (self.time_s is None) != (self.site_m is None):
-            missing = "retarget.site_m" if self.site_m is None else "retarget.time_s"
-            raise ValueError(f"{missing} is required when the other retarget key is given")
+        if self.policy == "fixed":
+            if (self.time_s is None) != (self.site_m is None):
+                missing = "retarget.site_m" if self.site_m is None else "retarget.time_s"
+                raise ValueError(f"{missing} is required when the other retarget key is given")
+            if self.hazard_map is not None:
+                raise ValueError(
+                    "retarget.hazard_map is used by retarget.policy = 'min_fuel_safe' only"
+                )
+            return self
+        if self.time_s is None:
+            raise ValueError("retarget.policy = 'min_fuel_safe' needs retarget.time_s")
+        if self.site_m is not None:
+            raise ValueError(
+                "retarget.site_m is chosen by retarget.policy = 'min_fuel_safe'; remove it"
+            )
+        if self.hazard_map is None or self.hazard_extent_m is None:
+            raise ValueError(
+                "retarget.policy = 'min_fuel_safe' needs retarget.hazard_map and "
+                "retarget.hazard_extent_m"
+            )
+        x0, x1, y0, y1 = self.hazard_extent_m
+        if not (x0 < x1 and y0 < y1):
+            raise ValueError("retarget.hazard_extent_m must be [x_min, x_max, y_min, y_max]")
         return self
 
     @property
     def enabled(self) -> bool:
         """True when a re-targeting event is configured."""
         return self.time_s is not None
+
+    @property
+    def hazard_aware(self) -> bool:
+        """True when the re-targeting site is chosen on a hazard map (``min_fuel_safe``)."""
+        return self.policy == "min_fuel_safe"
+
+
+HalfWidth = Annotated[float, Field(ge=0.0, le=1e5)]
+
+
+class DivertConfig(StrictModel):
+    """Divert map (``softlanding divert-map``, issue 14): the state it starts from, the grid of
+    candidate sites and how the solves are batched (docs/divert.md)."""
+
+    time_s: float = Field(
+        0.0, ge=0.0, le=3600.0, description="divert time on the nominal descent [s]"
+    )
+    position_m: Position | None = Field(None, description="divert state given directly [m]")
+    velocity_mps: Velocity | None = Field(None, description="with position_m [m/s]")
+    mass_kg: float | None = Field(None, gt=0.0, description="with position_m (default: vehicle)")
+    center_m: Position | None = Field(None, description="grid centre (default: target.site_m)")
+    half_width_m: HalfWidth | Annotated[list[HalfWidth], Field(min_length=2, max_length=2)] = 200.0
+    spacing_m: float = Field(10.0, gt=0.0, le=1e5)
+    sites_m: list[Position] | None = Field(
+        None, description="explicit candidate sites instead of the grid [m]"
+    )
+    flight_time_s: Annotated[float, Field(gt=0.0, le=3600.0)] | Literal["nominal", "free"] = (
+        "nominal"
+    )
+    chunk_size: int = Field(256, ge=1, le=65536)
+    batching: Literal["map", "vmap"] = "map"
+
+    @model_validator(mode="after")
+    def _state_keys(self) -> DivertConfig:
+        if (self.position_m is None) != (self.velocity_mps is None):
+            missing = "divert.velocity_mps" if self.velocity_mps is None else "divert.position_m"
+            raise ValueError(f"{missing} is required when the other divert state key is given")
+        if self.mass_kg is not None and self.position_m is None:
+            raise ValueError("divert.mass_kg needs divert.position_m and divert.velocity_mps")
+        return self
 
 
 class CriteriaConfig(StrictModel):
@@ -171,6 +252,7 @@ class LunarConfig(StrictModel):
     guidance: GuidanceConfig = GuidanceConfig()
     retarget: RetargetConfig = RetargetConfig()
     criteria: CriteriaConfig = CriteriaConfig()
+    divert: DivertConfig = DivertConfig()
 
 
 #: Names of the landing criteria in ``summary.json`` (``criteria``, ``criteria_detail``), in
@@ -281,7 +363,12 @@ def check_config(cfg: LunarConfig, closed_loop: bool = False) -> None:
                 f"must be < 1 - vehicle.min_thrust_N / vehicle.max_thrust_N ({top:g})",
                 got=g.thrust_margin,
             )
-    if cfg.retarget.enabled:
+    if cfg.retarget.hazard_aware:  # the raster is read before anything is computed
+        from softlanding.lunar.hazard import load_hazard_map
+
+        r = cfg.retarget
+        load_hazard_map(r.hazard_map, r.hazard_extent_m, r.safe_threshold, r.hazard_offset_m)
+    if cfg.retarget.enabled and cfg.retarget.site_m is not None:
         site = cfg.retarget.site_m
         if z0 < site[2] + tg.cutoff_altitude_m:
             raise InputError(
@@ -387,6 +474,64 @@ def closed_loop_settings(
     return dataclasses.replace(settings, **extra) if extra else settings
 
 
+def guidance_limits(cfg: LunarConfig) -> dict[str, Any]:
+    """The constrained guidance's settings shared by every solve of a configuration (keyword
+    arguments of :func:`~softlanding.lunar.descent.solve_descent`, and fields of
+    :class:`~softlanding.lunar.divert.DivertSpec`): objective, minimum thrust, dry mass, the
+    pointing, glide-slope and speed limits, the free flight-time bracket and the terminal
+    tolerances. The maximum thrust and the flight time are the caller's (margins, time to go)."""
+    g, v = cfg.guidance, cfg.vehicle
+    return {
+        "objective": g.objective,
+        "thrust_min_N": v.min_thrust_N,
+        "dry_mass_kg": v.dry_mass_kg,
+        "pointing_limit_deg": g.pointing_limit_deg,
+        "glide_slope_deg": g.glide_slope_deg,
+        "max_speed_mps": g.max_speed_mps,
+        "t_bracket_s": tuple(g.flight_time_bracket_s) if g.flight_time_bracket_s else None,
+        "position_tol_m": g.position_tol_m,
+        "velocity_tol_mps": g.velocity_tol_mps,
+    }
+
+
+def divert_spec(
+    cfg: LunarConfig,
+    x0: Any,
+    t0_s: float,
+    flight_time_s: float | str,
+    steps: int,
+    thrust_max_N: float,
+    params: Any,
+    constrained: bool | None = None,
+) -> DivertSpec:
+    """The divert-map problem (:class:`~softlanding.lunar.divert.DivertSpec`) of this
+    configuration's guidance from the state ``x0`` (7,) at ``t0_s`` [s]: ``flight_time_s``
+    [s] or ``"free"``, ``steps`` intervals, planning thrust limit ``thrust_max_N`` [N] and
+    ``params`` (LanderParams). ``constrained`` defaults to :func:`constrained_guidance` (a free
+    flight time always needs it)."""
+    g = cfg.guidance
+    if constrained is None:
+        constrained = constrained_guidance(cfg) or flight_time_s == "free"
+    limits = guidance_limits(cfg)
+    if not constrained:
+        limits["objective"] = "energy"
+    return DivertSpec(
+        x0=tuple(float(a) for a in np.asarray(x0, dtype=float)),
+        t0_s=float(t0_s),
+        flight_time_s=flight_time_s,
+        steps=int(steps),
+        cutoff_altitude_m=cfg.target.cutoff_altitude_m,
+        lander=tuple(float(p) for p in params),
+        constrained=constrained,
+        thrust_max_N=float(thrust_max_N),
+        vertical_touchdown=g.vertical_touchdown,
+        vertical_weight=g.vertical_weight,
+        vertical_time_s=g.vertical_time_s,
+        max_iterations=g.max_iterations,
+        **limits,
+    )
+
+
 def closed_loop_reference(cfg: LunarConfig, params: Any) -> DescentSolution:
     """The constrained closed loop's reference: the open-loop solve of its first cycle's
     problem (nominal initial state, ``guidance.steps`` intervals, thrust bounds
@@ -400,16 +545,8 @@ def closed_loop_reference(cfg: LunarConfig, params: Any) -> DescentSolution:
         flight_time_s=g.flight_time_s,
         steps=g.steps,
         params=params,
-        thrust_min_N=v.min_thrust_N,
         thrust_max_N=v.max_thrust_N * (1.0 - g.thrust_margin),
-        dry_mass_kg=v.dry_mass_kg,
-        objective=g.objective,
-        pointing_limit_deg=g.pointing_limit_deg,
-        glide_slope_deg=g.glide_slope_deg,
-        max_speed_mps=g.max_speed_mps,
-        t_bracket_s=tuple(g.flight_time_bracket_s) if g.flight_time_bracket_s else None,
-        position_tol_m=g.position_tol_m,
-        velocity_tol_mps=g.velocity_tol_mps,
+        **guidance_limits(cfg),
     )
 
 

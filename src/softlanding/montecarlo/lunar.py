@@ -55,6 +55,8 @@ from softlanding.core.errors import InputError
 from softlanding.lunar.closed_loop import (
     Dispersion,
     LandingStatus,
+    decision_cycle,
+    decision_state,
     simulate_closed_loop_trace,
 )
 from softlanding.lunar.config import (
@@ -67,6 +69,7 @@ from softlanding.lunar.config import (
     constrained_guidance,
 )
 from softlanding.lunar.descent import infeasible_input_error
+from softlanding.lunar.hazard_retarget import hazard_of, make_safe_choice
 from softlanding.lunar.model import free_fall, make_params
 from softlanding.montecarlo.adapter import Adapter, Outcome, Parameter
 
@@ -91,6 +94,8 @@ PARAMETERS = (
     Parameter("retarget_time_s", "s", "time of the re-targeting decision (inf: none)", low=0.0),
     Parameter("retarget_dx_m", "m", "re-targeted site minus original site, x"),
     Parameter("retarget_dy_m", "m", "re-targeted site minus original site, y"),
+    Parameter("hazard_dx_m", "m", "hazard-map offset x (registration error; min_fuel_safe)"),
+    Parameter("hazard_dy_m", "m", "hazard-map offset y (registration error; min_fuel_safe)"),
 )
 
 
@@ -106,12 +111,14 @@ def nominal(cfg: LunarConfig) -> dict[str, float]:
         out[f"nav_r_bias_{a}_m"] = 0.0
         out[f"nav_v_bias_{a}_mps"] = 0.0
     out |= {"nav_r_noise_m": 0.0, "nav_v_noise_mps": 0.0, "m_est_bias_kg": 0.0}
-    if cfg.retarget.enabled:
-        out["retarget_time_s"] = float(cfg.retarget.time_s)
-        out["retarget_dx_m"] = float(cfg.retarget.site_m[0] - site[0])
-        out["retarget_dy_m"] = float(cfg.retarget.site_m[1] - site[1])
-    else:
-        out |= {"retarget_time_s": math.inf, "retarget_dx_m": 0.0, "retarget_dy_m": 0.0}
+    rt = cfg.retarget
+    out |= {"retarget_time_s": math.inf, "retarget_dx_m": 0.0, "retarget_dy_m": 0.0}
+    if rt.enabled:
+        out["retarget_time_s"] = float(rt.time_s)
+    if rt.site_m is not None:
+        out["retarget_dx_m"] = float(rt.site_m[0] - site[0])
+        out["retarget_dy_m"] = float(rt.site_m[1] - site[1])
+    out["hazard_dx_m"], out["hazard_dy_m"] = (float(v) for v in rt.hazard_offset_m)
     return out
 
 
@@ -160,6 +167,22 @@ OUTCOMES = (
     Outcome("propellant_margin_kg", "kg", "truth propellant left (m0 - fuel used - dry mass)"),
     Outcome("peak_thrust_N", "N", "largest truth thrust"),
     Outcome("touchdown_time_s", "s", "time of touchdown"),
+    Outcome("site_x_m", "m", "site in force at touchdown, x (after any re-targeting)"),
+    Outcome("site_y_m", "m", "site in force at touchdown, y"),
+    Outcome(
+        "hazard_site_found",
+        "-",
+        "min_fuel_safe: a safe reachable site was chosen",
+        dtype="bool",
+        stats=False,
+    ),
+    Outcome(
+        "site_safe",
+        "-",
+        "the site in force is safe on the undispersed hazard map (True without one)",
+        dtype="bool",
+        stats=False,
+    ),
 )
 
 STATUS_NAMES = {int(s): s.name.lower() for s in LandingStatus}
@@ -201,9 +224,12 @@ def build(cfg: LunarConfig):
     """Batched simulate function for the nominal lunar config ``cfg``."""
     settings = settings_of(cfg)
     site = jnp.asarray(cfg.target.site_m, dtype=jnp.float64)
-    re_z = float(cfg.retarget.site_m[2]) if cfg.retarget.enabled else float(site[2])
+    re_z = float(cfg.retarget.site_m[2]) if cfg.retarget.site_m is not None else float(site[2])
     dry = jnp.float64(cfg.vehicle.dry_mass_kg)
     lp = make_params(settings.isp_s, settings.gravity)
+    hazard = hazard_of(cfg) if cfg.retarget.hazard_aware else None
+    choose = None if hazard is None else make_safe_choice(cfg, settings, hazard)
+    true_offset = jnp.asarray(cfg.retarget.hazard_offset_m, dtype=jnp.float64)
 
     def one(s: dict[str, jax.Array], key: jax.Array) -> dict[str, jax.Array]:
         vec = lambda f: jnp.stack([s[f.format(a)] for a in _XYZ])  # noqa: E731
@@ -225,6 +251,19 @@ def build(cfg: LunarConfig):
                 [site[0] + s["retarget_dx_m"], site[1] + s["retarget_dy_m"], jnp.float64(re_z)]
             ),
         )
+        found = jnp.bool_(False)
+        if choose is not None:  # fly to the decision, choose on the dispersed map, fly again
+            first = params._replace(retarget_time_s=jnp.float64(jnp.inf))
+            _, tr0 = simulate_closed_loop_trace(first, key, settings)
+            j, valid = decision_cycle(settings, s["retarget_time_s"])
+            x_nav, t_j = decision_state(first, key, settings, tr0, j)
+            offset = jnp.stack([s["hazard_dx_m"], s["hazard_dy_m"]])
+            ok, chosen, _ = choose(x_nav, t_j, offset)
+            found = ok & valid
+            params = params._replace(
+                retarget_time_s=jnp.where(found, s["retarget_time_s"], jnp.inf),
+                retarget_site_m=jnp.where(found, chosen, params.retarget_site_m),
+            )
         out, trace = simulate_closed_loop_trace(params, key, settings)
         zF = trace.x[-1]
         _, r_td, _ = free_fall(zF[0:3], zF[3:6], out.site_m[2], lp)
@@ -233,6 +272,13 @@ def build(cfg: LunarConfig):
         res["touchdown_east_error_m"] = jnp.where(touched, r_td[0] - out.site_m[0], jnp.nan)
         res["touchdown_north_error_m"] = jnp.where(touched, r_td[1] - out.site_m[1], jnp.nan)
         res["propellant_margin_kg"] = s["m0_kg"] - out.fuel_used_kg - dry
+        res["site_x_m"], res["site_y_m"] = out.site_m[0], out.site_m[1]
+        res["hazard_site_found"] = found
+        res["site_safe"] = (
+            jnp.bool_(True)
+            if hazard is None
+            else hazard.is_safe_jax(out.site_m[0], out.site_m[1], true_offset)
+        )
         return res
 
     return jax.vmap(one)
@@ -251,7 +297,7 @@ def nominal_criteria(cfg: LunarConfig) -> dict[str, dict[str, float]]:
 
 ADAPTER = Adapter(
     name="lunar",
-    version="2",
+    version="3",
     config_model=LunarConfig,
     parameters=PARAMETERS,
     nominal=nominal,

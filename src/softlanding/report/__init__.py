@@ -7,9 +7,9 @@ JavaScript embedded: the page needs no network), the report's figures with their
 and the configuration, solver history and raw files in collapsible sections.
 
 Page kinds (:mod:`softlanding.report.run`): single lunar run, single quadrotor run, the
-quadrotor ``--compare`` run, Monte Carlo campaigns, two runs side by side, and a generic page
-for any other run folder; new kinds (the divert map of issue 14) register themselves with
-:func:`register_page_kind`.
+quadrotor ``--compare`` run, Monte Carlo campaigns, divert maps (``softlanding divert-map``),
+two runs side by side, and a generic page for any other run folder; new kinds register
+themselves with :func:`register_page_kind`.
 """
 
 from softlanding.report.build import build_page, write_comparison, write_html_report

@@ -10,11 +10,13 @@ from __future__ import annotations
 from pathlib import Path
 
 from softlanding.core.errors import InputError
-from softlanding.report import compare, generic, lunar, montecarlo, quadrotor
+from softlanding.report import compare, divert, generic, lunar, montecarlo, quadrotor
 from softlanding.report.page import Page
 from softlanding.report.run import PAGE_KINDS, Run, kind_of, read_run, register_page_kind
 
-# built-in kinds, most specific first (see softlanding.report.run for the contract)
+# built-in kinds, most specific first (see softlanding.report.run for the contract); the divert
+# map comes before "lunar": its folders' config.json has the lunar sections that "lunar" detects
+register_page_kind("divert_map", divert.is_divert_map, divert.build)
 register_page_kind("montecarlo", montecarlo.is_campaign, montecarlo.build)
 register_page_kind("quadrotor_compare", quadrotor.is_compare, quadrotor.build_compare)
 register_page_kind("quadrotor", quadrotor.is_quadrotor, quadrotor.build)

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from softlanding.core.errors import InputError
-from softlanding.report import lunar, montecarlo, quadrotor
+from softlanding.report import divert, lunar, montecarlo, quadrotor
 from softlanding.report.page import (
     Page,
     details,
@@ -35,6 +35,7 @@ _FAMILY = {
     "quadrotor": "quadrotor",
     "quadrotor_compare": "quadrotor",
     "montecarlo": "montecarlo",
+    "divert_map": "divert_map",
     "generic": "generic",
 }
 
@@ -42,7 +43,8 @@ _FAMILY = {
 def numbers_table(a: Run, b: Run, family: str) -> str:
     """Key numbers of both runs and their difference."""
     fn = {"lunar": lunar.numbers_row, "quadrotor": quadrotor.numbers_row,
-          "montecarlo": montecarlo.numbers_row}.get(family)  # fmt: skip
+          "montecarlo": montecarlo.numbers_row, "divert_map": divert.numbers_row}.get(
+              family)  # fmt: skip
     if fn is None:
         return ""
     ra, rb = fn(a), fn(b)
@@ -136,8 +138,10 @@ def build(a: Run, b: Run, kind_a: str, kind_b: str, page_dir: Path) -> Page:
         camps = (ca, cb)
         heads = [montecarlo.headline(ca, "verdict-a"), montecarlo.headline(cb, "verdict-b")]
     else:
-        line = lunar.solver_line if fam_a == "lunar" else (
-            quadrotor.status_line if fam_a == "quadrotor" else None
+        line = (
+            lunar.solver_line
+            if fam_a == "lunar"
+            else (quadrotor.status_line if fam_a == "quadrotor" else None)
         )
         for run, ident in ((a, "verdict-a"), (b, "verdict-b")):
             extra = f'<p class="note">{esc(line(run))}</p>' if line is not None else ""

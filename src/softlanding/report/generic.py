@@ -1,5 +1,6 @@
-"""The page of a run folder that no registered kind accepts (e.g. a divert map before its kind
-registers, see :mod:`softlanding.report.run`): verdict, summary, figures and raw files."""
+"""The page of a run folder that no registered kind accepts (e.g. a folder of a newer or
+third-party command, see :mod:`softlanding.report.run`): verdict, summary, figures and raw
+files."""
 
 from __future__ import annotations
 

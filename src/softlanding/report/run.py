@@ -6,13 +6,16 @@ A *page kind* is a pair ``(detect, build)`` registered under a name with
 in registration order; the first that accepts a folder builds its page, and a folder that no
 kind accepts gets the generic page (verdict, summary, figures, raw files).
 
-Built-in kinds: ``montecarlo`` (``runs.parquet`` + ``campaign.json``), ``quadrotor_compare``
-(a quadrotor run with ``comparison.csv``), ``quadrotor`` and ``lunar``. The divert map of
-issue 14 (``softlanding divert-map``, not written yet) plugs in here: its module registers
-``register_page_kind("divert_map", detect=<has divert_map.parquet>, build=...)`` and reuses
-the building blocks of :mod:`softlanding.report.page`; until then a divert-map folder gets the
-generic page. A run may also name its kind itself: ``summary.json``'s ``"report_kind"``, when
-it names a registered kind, wins over detection.
+Built-in kinds (:mod:`softlanding.report.build` registers them, in this order):
+``divert_map`` (``divert_map.parquet``: ``softlanding divert-map``, issue 14,
+:mod:`softlanding.report.divert`), ``montecarlo`` (``runs.parquet`` + ``campaign.json``),
+``quadrotor_compare`` (a quadrotor run with ``comparison.csv``), ``quadrotor`` and ``lunar``.
+The divert map comes before ``lunar`` because its ``config.json`` is a lunar configuration
+(it has the ``guidance`` and ``target`` sections that :func:`softlanding.report.lunar.is_lunar`
+looks for). A new kind plugs in the same way: ``register_page_kind(name, detect, build)``, its
+page made of the building blocks of :mod:`softlanding.report.page`. A run may also name its
+kind itself: ``summary.json``'s ``"report_kind"``, when it names a registered kind, wins over
+detection (a divert map writes ``"report_kind": "divert_map"``).
 """
 
 from __future__ import annotations
