@@ -215,3 +215,28 @@ def test_scheduler_address_and_timeout_are_checked():
         runner.connect("tcp://127.0.0.1:99999", 1.0)
     with pytest.raises(InputError, match="--connect-timeout"):
         runner.connect("tcp://127.0.0.1:8786", 0.0)
+
+
+def test_divert_map_on_dask_matches_embedded(tmp_path, cluster):
+    """``softlanding divert-map --scheduler``: the chunks go to the workers, the table is the
+    embedded one (same per-site program; rounding may differ only in the last bits)."""
+    import numpy as np
+    from typer.testing import CliRunner
+
+    from softlanding.cli import app
+
+    sets = ["--set", "divert.half_width_m=40.0", "--set", "divert.spacing_m=20.0",
+            "--set", "divert.chunk_size=8", "--no-progress"]  # fmt: skip
+    runner = CliRunner()
+    a = runner.invoke(app, ["divert-map", "--out", str(tmp_path / "emb"), *sets])
+    b = runner.invoke(
+        app, ["divert-map", "--out", str(tmp_path / "dask"), "--scheduler", cluster, *sets]
+    )
+    assert a.exit_code == 0, a.output
+    assert b.exit_code == 0, b.output
+    ta = pd.read_parquet(tmp_path / "emb" / "divert_map.parquet")
+    tb = pd.read_parquet(tmp_path / "dask" / "divert_map.parquet")
+    assert len(ta) == 25 and list(ta["status"]) == list(tb["status"])
+    np.testing.assert_allclose(tb["fuel_kg"], ta["fuel_kg"], rtol=1e-12)
+    sb = json.loads((tmp_path / "dask" / "summary.json").read_text())
+    assert sb["chunks"] == 4 and sb["devices"] == 1 and sb["compile_time_s"] == 0.0

@@ -600,17 +600,18 @@ def divert_map(
             for j, s in enumerate(starts)
         }  # fmt: skip
         try:
-            for fut in as_completed(list(futures)):
-                j = futures[fut]
-                parts[j], theirs = fut.result()
-                if theirs != mine:
-                    raise RuntimeError(
-                        f"a Dask worker runs other versions ({theirs}) than this process "
-                        f"({mine}); install the same versions on the workers"
-                    )
-                done += parts[j]["code"].shape[0]
-                if progress is not None:
-                    progress(done, K)
+            with client.as_current():
+                for fut in as_completed(list(futures)):
+                    j = futures[fut]
+                    parts[j], theirs = fut.result()
+                    if theirs != mine:
+                        raise RuntimeError(
+                            f"a Dask worker runs other versions ({theirs}) than this process "
+                            f"({mine}); install the same versions on the workers"
+                        )
+                    done += parts[j]["code"].shape[0]
+                    if progress is not None:
+                        progress(done, K)
         finally:
             for fut in futures:
                 fut.cancel()
