@@ -186,3 +186,26 @@ def test_bad_input_is_refused_with_the_argument_named():
 def test_spec_round_trips_through_json():
     spec = _fuel_spec(t_bracket_s=(10.0, 60.0), glide_slope_deg=5.0)
     assert DivertSpec.from_json(spec.to_json()) == spec
+
+
+def test_state_on_plan_matches_an_independent_integration():
+    from scipy.integrate import solve_ivp
+
+    from softlanding.lunar.divert_app import state_on_plan
+    from softlanding.lunar.model import dynamics
+
+    params = make_params(315.0, "central")
+    res = solve_guidance(np.array(X0), [100.0, 20.0, 0.0], 2.0, 54.0, 100, params)
+    t, u = np.asarray(res.t), np.asarray(res.u)
+    for time_s in (0.0, 10.0, 12.27, 54.0):
+        x = state_on_plan(t, X0, u, params, time_s)
+
+        def f(tt, xx):
+            k = min(int(np.searchsorted(t, tt, side="right")) - 1, len(u) - 1)
+            return np.asarray(dynamics(tt, xx, u[k], params))
+
+        stops = [tk for tk in t if tk < time_s] + [time_s]
+        xr = np.array(X0)
+        for a, b in zip(stops[:-1], stops[1:], strict=True):  # one piece per ZOH interval
+            xr = solve_ivp(f, (a, b), xr, rtol=1e-11, atol=1e-9, method="DOP853").y[:, -1]
+        np.testing.assert_allclose(x, xr, rtol=0, atol=1e-5)  # [m, m/s, kg] over 200 m
