@@ -197,15 +197,16 @@ def test_state_on_plan_matches_an_independent_integration():
     params = make_params(315.0, "central")
     res = solve_guidance(np.array(X0), [100.0, 20.0, 0.0], 2.0, 54.0, 100, params)
     t, u = np.asarray(res.t), np.asarray(res.u)
-    for time_s in (0.0, 10.0, 12.27, 54.0):
+    f = jax.jit(lambda x, uk: dynamics(0.0, x, uk, params))
+    times = (10.0, 12.27, 54.0)
+    stops = np.unique(np.concatenate([t, times]))
+    xr, ref = np.array(X0), {}
+    for a, b in zip(stops[:-1], stops[1:], strict=True):  # one piece per ZOH interval
+        uk = u[min(int(np.searchsorted(t, a, side="right")) - 1, len(u) - 1)]
+        xr = solve_ivp(lambda _, x, uk=uk: np.asarray(f(x, uk)), (a, b), xr, rtol=1e-11,
+                       atol=1e-9, method="DOP853").y[:, -1]  # fmt: skip
+        ref[float(b)] = xr
+    np.testing.assert_array_equal(state_on_plan(t, X0, u, params, 0.0), X0)
+    for time_s in times:
         x = state_on_plan(t, X0, u, params, time_s)
-
-        def f(tt, xx):
-            k = min(int(np.searchsorted(t, tt, side="right")) - 1, len(u) - 1)
-            return np.asarray(dynamics(tt, xx, u[k], params))
-
-        stops = [tk for tk in t if tk < time_s] + [time_s]
-        xr = np.array(X0)
-        for a, b in zip(stops[:-1], stops[1:], strict=True):  # one piece per ZOH interval
-            xr = solve_ivp(f, (a, b), xr, rtol=1e-11, atol=1e-9, method="DOP853").y[:, -1]
-        np.testing.assert_allclose(x, xr, rtol=0, atol=1e-5)  # [m, m/s, kg] over 200 m
+        np.testing.assert_allclose(x, ref[time_s], rtol=0, atol=1e-5)  # [m, m/s, kg]
