@@ -210,3 +210,22 @@ def test_state_on_plan_matches_an_independent_integration():
     for time_s in times:
         x = state_on_plan(t, X0, u, params, time_s)
         np.testing.assert_allclose(x, ref[time_s], rtol=0, atol=1e-5)  # [m, m/s, kg]
+
+
+def test_a_new_state_reuses_the_compiled_program():
+    from softlanding.lunar.divert import compiled_chunk
+
+    params = make_params(315.0, "central")
+    lander = tuple(float(v) for v in params)
+    sites = np.array([[100.0, 20.0, 0.0], [40.0, -60.0, 0.0]])
+    divert_map(DivertSpec(x0=X0, flight_time_s=54.0, lander=lander), sites)
+    before = compiled_chunk.cache_info()
+    x1 = (10.0, -5.0, 180.0, 3.0, -2.0, -4.0, 520.0)
+    t = divert_map(DivertSpec(x0=x1, flight_time_s=40.0, t0_s=14.0, lander=lander), sites).table
+    after = compiled_chunk.cache_info()
+    assert after.misses == before.misses and after.hits > before.hits  # no new program
+    for k, site in enumerate(sites):
+        res = solve_guidance(np.array(x1), site, 2.0, 40.0, 100, params, t0=14.0)
+        x = np.asarray(res.x)
+        assert t["feasible"].iat[k]
+        assert t["fuel_kg"].iat[k] == pytest.approx(x[0, 6] - x[-1, 6], rel=1e-9)

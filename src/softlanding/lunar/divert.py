@@ -246,10 +246,12 @@ def site_grid(center_m: Any, half_width_m: Any, spacing_m: float) -> np.ndarray:
 
 
 def site_solver(spec: DivertSpec) -> Callable[..., dict[str, jax.Array]]:
-    """``solve(site (3,), x0 (7,), t0, t_go, thrust_max) -> dict of scalars``: one site's
-    landing (traceable; ``x0`` [m, m/s, kg], ``t0`` and the flight time ``t_go`` [s] and the
-    planning thrust limit [N] may be traced values, e.g. a closed loop's decision state; the
-    rest of ``spec`` is fixed). ``t_go`` is ignored with a free flight time. The ``code`` is
+    """``solve(site (3,), x0 (7,), t0, t_go, thrust_max, bracket=None) -> dict of scalars``:
+    one site's landing (traceable; ``x0`` [m, m/s, kg], ``t0`` and the flight time ``t_go``
+    [s], the planning thrust limit [N] and the free flight-time ``bracket`` (2,) [s] may be
+    traced values, e.g. a closed loop's decision state; the rest of ``spec`` is fixed).
+    ``t_go`` is ignored with a free flight time; ``bracket=None`` is the spec's (given, or
+    derived from ``spec.x0`` as for a single solve). The ``code`` is
     the table's status code (:data:`STATUS_NAMES`): a converged plan the vehicle cannot fly
     is ``infeasible`` (the checks of the single solves, see the module docstring)."""
     N = int(spec.steps)
@@ -279,7 +281,8 @@ def site_solver(spec: DivertSpec) -> Callable[..., dict[str, jax.Array]]:
         ug = jnp.tile(jnp.array([0.0, 0.0, 1e-6]), (N, 1))
         codes = _code_table(Status)
 
-        def energy(site, x0, t0, tgo, tmax):
+        def energy(site, x0, t0, tgo, tmax, bracket=None):
+            del bracket
             res = core(t0, tgo, x0, ug, site, spec.cutoff_altitude_m, params, tol,
                        spec.vertical_touchdown, spec.vertical_weight,
                        spec.vertical_time_s)  # fmt: skip
@@ -318,9 +321,10 @@ def site_solver(spec: DivertSpec) -> Callable[..., dict[str, jax.Array]]:
         )
         search = make_free_time_solve(cp, DEFAULT_OPTIONS, N)
 
-        def solve(site, x0, t0, tgo, tmax):
+        def solve(site, x0, t0, tgo, tmax, bracket=None):
             del tgo
-            out = search(t0, np.float64(lo), np.float64(hi), x0,
+            b = jnp.array([lo, hi]) if bracket is None else jnp.asarray(bracket)
+            out = search(t0, b[0], b[1], x0,
                          jnp.concatenate([site + cut, jnp.zeros(3)]), np.float64(1.0),
                          dparams(site, tmax), tol, np.float64(cosp), u_hover,
                          path_tol)  # fmt: skip
@@ -330,14 +334,15 @@ def site_solver(spec: DivertSpec) -> Callable[..., dict[str, jax.Array]]:
         one = make_constrained_solve(cp, DEFAULT_OPTIONS)
         ug = jnp.tile(u_hover, (N, 1))
 
-        def solve(site, x0, t0, tgo, tmax):
+        def solve(site, x0, t0, tgo, tmax, bracket=None):
+            del bracket
             t_grid = t0 + jnp.linspace(0.0, 1.0, N + 1) * tgo
             return one(t_grid, x0, ug, jnp.concatenate([site + cut, jnp.zeros(3)]),
                        jnp.ones(N), dparams(site, tmax), tol, np.float64(cosp),
                        path_tol)  # fmt: skip
 
-    def constrained(site, x0, t0, tgo, tmax):
-        res = solve(site, x0, t0, tgo, tmax)
+    def constrained(site, x0, t0, tgo, tmax, bracket=None):
+        res = solve(site, x0, t0, tgo, tmax, bracket)
         path = res.path_violation
         scale_h = jnp.maximum(x0[2] - site[2], 1.0)
 
@@ -356,17 +361,36 @@ def site_solver(spec: DivertSpec) -> Callable[..., dict[str, jax.Array]]:
     return constrained
 
 
-def _site_kernel(spec: DivertSpec) -> Callable[[jax.Array], dict[str, jax.Array]]:
-    """``site (3,) -> dict of scalars`` from the spec's own state, time and thrust limit."""
-    solve = site_solver(spec)
-    x0 = jnp.asarray(spec.x0)
-    tgo = 0.0 if spec.flight_time_s == "free" else float(spec.flight_time_s)
+def program_key(spec: DivertSpec) -> DivertSpec:
+    """``spec`` with its runtime values (state, start time, flight time, planning thrust
+    limit, free flight-time bracket) replaced by placeholders: the key of the compiled chunk,
+    so that one program serves a new state (a hazard-detection loop calling the map at every
+    cycle compiles once)."""
+    return dataclasses.replace(
+        spec,
+        x0=(0.0,) * 6 + (spec.dry_mass_kg + 1.0,),
+        t0_s=0.0,
+        flight_time_s="free" if spec.flight_time_s == "free" else 1.0,
+        thrust_max_N=spec.thrust_min_N + 1.0,
+        t_bracket_s=None,
+    )
 
-    def kernel(site: jax.Array) -> dict[str, jax.Array]:
-        return solve(site, x0, np.float64(spec.t0_s), np.float64(tgo),
-                     np.float64(spec.thrust_max_N))  # fmt: skip
 
-    return kernel
+def runtime_args(spec: DivertSpec) -> tuple[np.ndarray, ...]:
+    """The runtime arguments of the compiled chunk for ``spec``: ``x0`` (7,), ``t0``, the
+    flight time (0 when free), the thrust limit and the free flight-time bracket (2,)."""
+    free = spec.flight_time_s == "free"
+    bracket = spec.t_bracket_s or (
+        flight_time_bracket(spec.x0, spec.dry_mass_kg, spec.thrust_min_N, spec.thrust_max_N,
+                            spec.lander[0]) if free else (0.0, 0.0)
+    )  # fmt: skip
+    return (
+        np.asarray(spec.x0, dtype=np.float64),
+        np.float64(spec.t0_s),
+        np.float64(0.0 if free else spec.flight_time_s),
+        np.float64(spec.thrust_max_N),
+        np.asarray(bracket, dtype=np.float64),
+    )
 
 
 # ----------------------------------------------------------------------------- chunks
@@ -374,13 +398,17 @@ def _site_kernel(spec: DivertSpec) -> Callable[[jax.Array], dict[str, jax.Array]
 
 @functools.lru_cache(maxsize=16)
 def chunk_function(spec: DivertSpec, batching: str, devices: int) -> Callable[..., Any]:
-    """The jitted chunk call ``sites (B, 3) -> dict of (B,) arrays`` (``B`` a multiple of
-    ``devices``), cached per spec; see "Batching" in the module docstring."""
+    """The jitted chunk call ``(sites (B, 3), *runtime_args) -> dict of (B,) arrays`` (``B`` a
+    multiple of ``devices``) of a :func:`program_key` spec, cached; see "Batching" in the
+    module docstring."""
     if batching not in ("map", "vmap"):
         raise ValueError(f"batching must be 'map' or 'vmap' (got {batching!r})")
-    kernel = _site_kernel(spec)
+    solve = site_solver(spec)
 
-    def shard(sites: jax.Array) -> dict[str, jax.Array]:
+    def shard(sites: jax.Array, *runtime: jax.Array) -> dict[str, jax.Array]:
+        def kernel(site: jax.Array) -> dict[str, jax.Array]:
+            return solve(site, *runtime)
+
         if batching == "vmap":
             return jax.vmap(kernel)(sites)
         return jax.lax.map(kernel, sites)
@@ -388,9 +416,10 @@ def chunk_function(spec: DivertSpec, batching: str, devices: int) -> Callable[..
     if devices == 1:
         return jax.jit(shard)
     mesh = Mesh(np.array(jax.devices()[:devices]), ("sites",))
+    rep = (P(),) * 5  # the runtime arguments, the same on every device
     return jax.jit(
         jax.shard_map(
-            shard, mesh=mesh, in_specs=P("sites"), out_specs=P("sites"), check_vma=False
+            shard, mesh=mesh, in_specs=(P("sites"), *rep), out_specs=P("sites"), check_vma=False
         )  # fmt: skip
     )
 
@@ -410,8 +439,8 @@ def solve_chunk(
     size = _chunk_rows(chunk_size, devices)
     if not 0 < n <= size:
         raise ValueError(f"need 1..{size} sites in a chunk, got {n}")
-    fn = compiled_chunk(spec, size, batching, devices)
-    raw = jax.device_get(fn(_padded(sites, size)))
+    fn = compiled_chunk(program_key(spec), size, batching, devices)
+    raw = jax.device_get(fn(_padded(sites, size), *runtime_args(spec)))
     return {k: np.asarray(v)[:n] for k, v in raw.items()}
 
 
@@ -422,15 +451,18 @@ def _chunk_rows(chunk_size: int, devices: int) -> int:
 
 @functools.lru_cache(maxsize=16)
 def compiled_chunk(spec: DivertSpec, rows: int, batching: str, devices: int) -> Any:
-    """The chunk call compiled ahead of time for ``rows`` sites (cached)."""
-    example = jax.ShapeDtypeStruct((int(rows), 3), jnp.float64)
-    return chunk_function(spec, batching, devices).lower(example).compile()
+    """The chunk call of a :func:`program_key` spec compiled ahead of time for ``rows`` sites
+    (cached)."""
+    f64 = jnp.float64
+    example = (jax.ShapeDtypeStruct((int(rows), 3), f64), jax.ShapeDtypeStruct((7,), f64),
+               *(jax.ShapeDtypeStruct((), f64),) * 3, jax.ShapeDtypeStruct((2,), f64))  # fmt: skip
+    return chunk_function(spec, batching, devices).lower(*example).compile()
 
 
 def compile_chunk(spec: DivertSpec, chunk_size: int, batching: str, devices: int) -> float:
     """Compile the chunk call ahead of time (if not yet); returns the seconds it took."""
     t0 = time.perf_counter()
-    compiled_chunk(spec, _chunk_rows(chunk_size, devices), batching, devices)
+    compiled_chunk(program_key(spec), _chunk_rows(chunk_size, devices), batching, devices)
     return time.perf_counter() - t0
 
 
