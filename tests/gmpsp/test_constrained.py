@@ -163,3 +163,12 @@ def test_infeasible_path_limit_is_reported():
 def test_path_rows_option_is_checked():
     with pytest.raises(ValueError, match="path_rows"):
         COptions(path_rows=-1)
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 64, 100, 301])
+def test_tree_sum_is_the_sum_over_the_leading_axis(n):
+    from softlanding.gmpsp.constrained import _tree_sum
+
+    x = np.random.default_rng(n).normal(size=(n, 6, 3))
+    np.testing.assert_allclose(np.asarray(_tree_sum(jnp.asarray(x))), x.sum(axis=0), rtol=1e-13,
+                               atol=1e-13)  # fmt: skip

@@ -161,6 +161,9 @@ Bounds = Callable[[Any, jax.Array, Any], tuple[jax.Array, jax.Array]]
 PathConstraints = Callable[[Any, jax.Array, Any], jax.Array]
 
 OBJECTIVES = ("fuel", "energy")
+#: Duals with at most this many rows (the plain p x p one) use the unrolled small Cholesky
+#: factorisation and the tree-summed contractions (see _tree_sum); larger ones LAPACK/einsum.
+SMALL_DUAL = 12
 
 
 class CStatus(IntEnum):
@@ -290,6 +293,24 @@ def _norm(v: jax.Array) -> jax.Array:
     return jnp.where(pos, jnp.sqrt(jnp.where(pos, n2, 1.0)), 0.0)
 
 
+def _tree_sum(x: jax.Array) -> jax.Array:
+    """Sum over the leading axis by pairwise halving (zero-padded to a power of two).
+
+    Inside a loop that XLA CPU compiles as one function, a reduction or ``dot`` accumulates
+    each output serially, one dependent add after another; for the ``p x p`` contractions
+    over the ``N m`` interval components of the dual that latency chain, not the arithmetic,
+    set the time of a Newton step. The halving tree is elementwise work over the outputs
+    (one fused loop that vectorises) with a dependency depth of ``log2`` of the length."""
+    n = x.shape[0]
+    size = 1 << max(n - 1, 0).bit_length()
+    if size != n:
+        x = jnp.concatenate([x, jnp.zeros((size - n, *x.shape[1:]), x.dtype)], axis=0)
+    while x.shape[0] > 1:
+        h = x.shape[0] // 2
+        x = x[:h] + x[h:]
+    return x[0]
+
+
 def _perpendicular(a: np.ndarray) -> np.ndarray:
     """A unit vector perpendicular to unit ``a`` (static)."""
     e = np.zeros_like(a)
@@ -397,6 +418,28 @@ def make_constrained_solve(
     def path_values(t, xs, params):
         return jax.vmap(lambda tk, xk: path_fn(tk, xk, params))(t, xs)  # (N + 1, q)
 
+    # Contractions over the intervals. For the plain p x p dual (phase 1: its whole loop is
+    # compiled as one function by XLA CPU) as broadcast products summed over the short axes
+    # and by _tree_sum over the intervals; with the path rows (phase 2: P = p + R, a loop
+    # XLA dispatches kernel by kernel) as einsum, whose dot kernels are faster there.
+    def rows_times(Bs, nu):
+        """``sum_p Bs[k, p, :] nu[p]`` (N, m)."""
+        if Bs.shape[1] <= SMALL_DUAL:
+            return jnp.sum(Bs * nu[None, :, None], axis=1)
+        return jnp.einsum("kpm,p->km", Bs, nu)
+
+    def times_rows(Bs, w):
+        """``sum_{k, m} Bs[k, :, m] w[k, m]`` (P,)."""
+        if Bs.shape[1] <= SMALL_DUAL:
+            return _tree_sum(jnp.sum(Bs * w[:, None, :], axis=2))
+        return jnp.einsum("kpm,km->p", Bs, w)
+
+    def gram(X, Y):
+        """``sum_k X_k Y_k^T`` (P, P) of (N, P, m) stacks."""
+        if X.shape[1] <= SMALL_DUAL:
+            return _tree_sum(jnp.sum(X[:, :, None, :] * Y[:, None, :, :], axis=3))
+        return jnp.einsum("kpm,kqm->pq", X, Y)
+
     def solve_fn(t, x0, u_guess, y_target, weight, params, tol, cos_pointing, path_tol=None):
         t = jnp.asarray(t, dtype=jnp.float64)
         x0 = jnp.asarray(x0, dtype=jnp.float64)
@@ -433,27 +476,31 @@ def make_constrained_solve(
             return rho[:, None] * d
 
         def primal(nu, Bs, lo, hi, kappa, uref):
-            qv = -jnp.einsum("kpm,p->km", Bs, nu)
+            qv = -rows_times(Bs, nu)
             return pointwise(qv, lo, hi, weight, kappa, uref)
 
         def neg_hessian(nu, Bs, lo, hi, kappa, uref):
             """``-d grad g / d nu = sum_k dt_k Bs_k (du_k/dq_k) Bs_k^T`` (``q_k = -Bs_k^T nu``):
             the pointwise Jacobians by forward-mode autodiff (m tangents per node), then one
             matrix product, instead of pushing ``p`` tangents through the whole residual."""
-            qv = -jnp.einsum("kpm,p->km", Bs, nu)
+            qv = -rows_times(Bs, nu)
 
             def one(qk, lk, hk, wk):
                 f = lambda z: pointwise(z[None, :], lk, hk, wk, kappa, uref)[0]  # noqa: E731
                 return jax.jacfwd(f)(qk)
 
             J = jax.vmap(one)(qv, lo, hi, weight)  # (N, m, m): du_k / dq_k
-            BJ = jnp.einsum("kpm,kmn->kpn", Bs, J * dt[:, None, None])
-            return jnp.einsum("kpn,kqn->pq", BJ, Bs)
+            Jd = J * dt[:, None, None]
+            if Bs.shape[1] <= SMALL_DUAL:  # tiny products as broadcast sums, not dot kernels
+                BJ = jnp.sum(Bs[:, :, :, None] * Jd[:, None, :, :], axis=2)
+            else:
+                BJ = jnp.einsum("kpm,kmn->kpn", Bs, Jd)
+            return gram(BJ, Bs)
 
         def dual_value(nu, u_new, Bs, u, e, kappa, uref):
             nu_ = _norm(u_new)
             ell = nu_ + 0.5 * kappa * nu_**2 / uref if fuel else weight * nu_**2
-            pk = jnp.einsum("kpm,p->km", Bs, nu)
+            pk = rows_times(Bs, nu)
             return jnp.sum((ell + jnp.sum(pk * (u_new - u), axis=1)) * dt) + nu @ e
 
         def dual_solve(nu0, Bs, u, e, lo, hi, kappa, uref, tol_d, live):
@@ -470,7 +517,7 @@ def make_constrained_solve(
 
             def resid(nu):
                 un = primal(nu, Bs, lo, hi, kappa, uref)
-                return e + jnp.einsum("kpm,km,k->p", Bs, un - u, dt), un
+                return e + times_rows(Bs, (un - u) * dt[:, None]), un
 
             def trial(nu_t):
                 """Dual value at ``nu_t`` and its pointwise minimiser."""
@@ -486,7 +533,7 @@ def make_constrained_solve(
             pair = live[:, None] & live[None, :]
             # metric of the damping: the Gram matrix of the sensitivities, scaled like -H
             # (du/dp ~ u_ref / kappa for fuel, 1 / (2 r) for energy); always positive definite
-            A = jnp.einsum("kpm,kqm,k->pq", Bs, Bs, dt)
+            A = gram(Bs * dt[:, None, None], Bs)
             gain = uref / kappa if fuel else jnp.mean(1.0 / (2.0 * weight))
             dead = jnp.diag(jnp.where(live, 0.0, 1.0))
             Abar = jnp.where(pair, 0.5 * (A + A.T) * gain, 0.0) + dead
@@ -496,11 +543,11 @@ def make_constrained_solve(
             # the largest projected primer is 1.5 (some intervals at full thrust)
             Bt = Bs[:, :p]
             At = Abar_s[:p, :p]
-            b = jnp.einsum("kpm,km,k->p", Bt, u, dt)
+            b = times_rows(Bt, u * dt[:, None])
             LA = smalllinalg.cholesky(At) if p <= 12 else jnp.linalg.cholesky(At)
             lam_e = (smalllinalg.cholesky_solve(LA, (e[:p] - b) / dA[:p]) / dA[:p]) * gain
             if fuel:
-                s_e = _norm(jnp.einsum("kpm,p->km", Bt, lam_e))
+                s_e = _norm(rows_times(Bt, lam_e))
                 lam_e = lam_e * 1.5 / jnp.maximum(jnp.max(s_e), 1e-300)
             lam_e = jnp.where(jnp.all(jnp.isfinite(lam_e)), lam_e, 0.0)
             lam0 = jnp.where(jnp.all(nu0[:p] == 0.0), lam_e, nu0[:p])
@@ -566,7 +613,7 @@ def make_constrained_solve(
                 nu_n = jnp.where(accepted, nu_t, nu)
                 # the residual at the accepted point from the trial's minimiser (no second
                 # evaluation); unchanged when the step is rejected
-                r_n = jnp.where(accepted, e + jnp.einsum("kpm,km,k->p", Bs, u_t - u, dt), r)
+                r_n = jnp.where(accepted, e + times_rows(Bs, (u_t - u) * dt[:, None]), r)
                 g_n = jnp.where(accepted, g1, g)
                 delta_n = jnp.where(accepted & (j == 0), delta * 0.1, delta * 10.0)
                 delta_n = jnp.clip(delta_n, 1e-10, 1e12)
