@@ -96,7 +96,9 @@ PATH_NAMES = ("altitude_m", "glide_slope_m", "speed_mps")
 def descent_problem(objective: str) -> ConstrainedProblem:
     """The lander's constrained problem for ``objective`` (cached, one per objective)."""
     return ConstrainedProblem(
-        problem=Problem(dynamics=_dynamics, output=_output, substeps=1),
+        # batch-last: the model broadcasts over trailing axes, so the Jacobian pass runs on the
+        # whole trajectory at once (softlanding.gmpsp.solver, docs/performance.md item 5)
+        problem=Problem(dynamics=_dynamics, output=_output, substeps=1, batch_last=True),
         control_bounds=_bounds,
         pointing_axis=(0.0, 0.0, 1.0),
         path_constraints=_path,
