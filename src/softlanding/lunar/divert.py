@@ -38,12 +38,12 @@ split over the host devices with ``shard_map`` (one shard per device, no communi
 Inside a shard the sites run either one after the other inside the compiled program
 (``batching="map"``, ``lax.map``) or as one ``jax.vmap`` batch (``batching="vmap"``). On the
 CPU ``"map"`` is the default and the faster: a vmapped while-loop runs every lane until the
-slowest lane of the batch has converged, and the constrained solve's dual iterations differ
-a lot between sites (7 to 115 Newton steps on the lunar grid), so the batch pays the maximum
-every iteration; measured on the 2-core CI machine, 64 to 256-site chunks, the vmapped
-constrained fuel solve cost 71 ms per site against 1.5 ms in ``lax.map`` and the energy solve
-0.36 ms against 0.18 ms (``benchmarks/bench_divert.py`` measures both). On an accelerator,
-``"vmap"`` is the layout that fills the device.
+slowest lane of the batch is done, and the constrained solve nests three (outer
+linearisations, dual Newton steps, line search) whose counts differ a lot between sites (7 to
+115 dual steps on the lunar grid). Measured by ``benchmarks/bench_divert.py`` on the 2-core CI
+machine: the vmapped constrained fuel solve 43.7 ms per site against 1.57 ms in ``lax.map``,
+the energy solve 0.38 ms against 0.14 ms. On an accelerator, ``"vmap"`` is the layout that
+fills the device.
 """
 
 from __future__ import annotations
