@@ -148,6 +148,10 @@ def test_retargeting_lands_on_the_cheapest_safe_reachable_cell(maps, tmp_path):
     np.testing.assert_allclose([best["x_m"], best["y_m"]], site[:2])
     assert rt["planned_fuel_kg"] == pytest.approx(best["fuel_kg"])
     assert (out / "figures" / "retarget_divert_map.png").is_file()
+    html = (out / "report.html").read_text()
+    assert "cheapest safe site" in html and 'data-figure="retarget_divert_map"' in html
+    assert "Hazard-aware re-targeting: propellant" in html
+    assert f"to ({site[0]:g}, {site[1]:g}, 0) m" in html
 
 
 def test_an_all_hazard_map_keeps_the_target_and_says_so(maps, tmp_path):
@@ -158,6 +162,7 @@ def test_an_all_hazard_map_keeps_the_target_and_says_so(maps, tmp_path):
     assert rt["status"] == "no_safe_reachable_site" and rt["site_m"] is None
     assert rt["safe_candidates"] == 0 and s["closed_loop"]["retargeted"] is False
     np.testing.assert_allclose(s["site_m"], [100.0, 20.0, 0.0])
+    assert "no safe reachable site (target kept)" in (out / "report.html").read_text()
 
 
 @pytest.mark.parametrize(

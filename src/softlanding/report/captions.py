@@ -31,6 +31,13 @@ CAPTIONS: dict[str, tuple[str | None, str]] = {
     ),
     "fig3_7_thrust": ("3.7", "Thrust magnitude |T| against time (zero after cut-off)."),
     "fig3_8_mass": ("3.8", "Total lander mass against time; the drop is the propellant used."),
+    # issue 14: the hazard-aware re-targeting decision of a lunar run
+    "retarget_divert_map": (
+        None,
+        "Hazard-aware re-targeting: propellant to land on each candidate site from the "
+        "navigated state at the decision, hazards hatched (not solved), the reachable safe "
+        "region outlined and the chosen site marked.",
+    ),
     # quadrotor, report §2.5
     "fig2_02_trajectory_3d": (
         "2.2",

@@ -62,21 +62,35 @@ def trajectory(run: Run) -> Any | None:
 # --------------------------------------------------------------------------- headline
 
 
+def new_site(run: Run) -> list[float] | None:
+    """The re-targeting site: configured (``retarget.site_m``), or chosen by the hazard-aware
+    policy (``summary.closed_loop.retarget.site_m``, issue 14; None when it chose none)."""
+    site = dig(run.config, "retarget", "site_m")
+    if site is None:
+        site = dig(run.summary, "closed_loop", "retarget", "site_m")
+    return site
+
+
 def events(run: Run) -> list[tuple[float, str]]:
     """``(time [s], label)`` of the re-targeting decision, when one was configured."""
     t = num(dig(run.config, "retarget", "time_s"))
-    site = dig(run.config, "retarget", "site_m")
+    decision = dig(run.summary, "closed_loop", "retarget", "status")
+    if t is not None and decision == "no_safe_reachable_site":
+        return [(t, "hazard decision: no safe reachable site (target kept)")]
+    site = new_site(run)
     if t is None or site is None:
         return []
     done = dig(run.summary, "closed_loop", "retargeted", default=True)
     label = "re-targeting" + ("" if done else " (not honoured)")
+    if decision is not None:
+        label += " (cheapest safe site)"
     return [(t, label)]
 
 
 def sites(run: Run) -> list[tuple[str, list[float]]]:
     """``(label, site [m])``: the initial site and, with re-targeting, the new one."""
     first = dig(run.config, "target", "site_m") or run.summary.get("site_m")
-    new = dig(run.config, "retarget", "site_m")
+    new = new_site(run)
     if new is not None and dig(run.config, "retarget", "time_s") is not None:
         return [("initial site", list(first)), ("new site", list(new))] if first else []
     return [("site", list(first))] if first else []
@@ -401,9 +415,13 @@ def subtitle(run: Run) -> str:
     ]
     if isinstance(s.get("closed_loop"), dict) or g.get("closed_loop"):
         parts.append(f"closed loop at {fmt_num(g.get('rate_hz', 1.0))} Hz")
-    for t, _ in events(run):
-        site = dig(run.config, "retarget", "site_m")
-        parts.append(f"re-targeting at {fmt_num(t)} s to ({', '.join(fmt_num(v) for v in site)}) m")
+    for t, label in events(run):
+        site = new_site(run)
+        if site is None:
+            parts.append(f"{label} at {fmt_num(t)} s")
+            continue
+        where = ", ".join(fmt_num(v) for v in site)
+        parts.append(f"re-targeting at {fmt_num(t)} s to ({where}) m")
     return esc("; ".join(parts))
 
 
