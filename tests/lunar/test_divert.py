@@ -138,16 +138,23 @@ def test_reachable_boundary_agrees_with_convex_peer(fuel_map):
     assert cells.size >= 16, "the map has a boundary inside the grid"
     picks = cells[np.linspace(0, cells.size - 1, 16).astype(int)]
     flat = ok.ravel()
+    xyz = t[["x_m", "y_m", "z_m"]].to_numpy()
+
+    def peer_reaches(k: int):
+        peer = solve_gfold(dataclasses.replace(LUNAR, site_m=tuple(xyz[k])).gfold(TF, 100))
+        return bool(peer.success), peer
+
     agree = 0
     for k in picks:
-        site = tuple(t[["x_m", "y_m", "z_m"]].to_numpy()[k])
-        peer = solve_gfold(dataclasses.replace(LUNAR, site_m=site).gfold(TF, 100))
-        reachable = bool(peer.success)
+        reachable, peer = peer_reaches(int(k))
         agree += reachable == flat[k]
-        # within one grid cell: the peer's verdict is the map's here or at a neighbour
-        assert any(flat[n] == reachable for n in _neighbours(int(k), nx, ny)), (site, peer.status)
         if reachable and flat[k]:  # both land there: same fuel (issue 13's 1 %)
             assert t["fuel_kg"].iat[k] == pytest.approx(peer.fuel_kg, rel=0.01)
+        if reachable != flat[k]:
+            # the boundaries are within one cell of each other: one cell further into the
+            # map's side of its boundary, the peer agrees with the map again
+            inside = [n for n in _neighbours(int(k), nx, ny) if n != k and flat[n] == flat[k]]
+            assert any(peer_reaches(n)[0] == flat[n] for n in inside), (xyz[k], peer.status)
     assert agree >= 12  # most boundary cells agree exactly
 
 
@@ -229,3 +236,16 @@ def test_a_new_state_reuses_the_compiled_program():
         x = np.asarray(res.x)
         assert t["feasible"].iat[k]
         assert t["fuel_kg"].iat[k] == pytest.approx(x[0, 6] - x[-1, 6], rel=1e-9)
+
+
+def test_a_varying_site_count_compiles_a_power_of_two_program():
+    from softlanding.lunar.divert import compiled_chunk
+
+    spec = DivertSpec(x0=X0, flight_time_s=54.0)
+    sites = site_grid([100.0, 20.0, 0.0], 40.0, 20.0)  # 25 sites
+    a = divert_map(spec, sites[:5])  # 8 rows
+    misses = compiled_chunk.cache_info().misses
+    b = divert_map(spec, sites[:7])  # 8 rows again: no new program
+    assert compiled_chunk.cache_info().misses == misses
+    assert a.chunk_size == b.chunk_size == 8 and len(b.table) == 7
+    np.testing.assert_array_equal(a.table["fuel_kg"], b.table["fuel_kg"][:5])

@@ -225,3 +225,22 @@ def test_campaign_disperses_the_hazard_offset(maps, tmp_path):
         assert hz.is_safe(x, y, offset_m=(row["hazard_dx_m"], 0.0))
         assert bool(row["site_safe"]) == bool(hz.is_safe(x, y))
         assert row["touchdown_position_error_m"] < 5.0
+
+
+def test_a_boolean_mask_is_a_raster(maps, tmp_path):
+    np.save(tmp_path / "mask.npy", _raster() >= 0.5)
+    a = load_hazard_map(tmp_path / "mask.npy", EXTENT)
+    np.testing.assert_array_equal(a.safe, load_hazard_map(maps / "hz.npy", EXTENT).safe)
+
+
+def test_one_row_of_candidates_and_candidates_above_the_lander(maps, tmp_path):
+    res, out = _lunar(tmp_path, maps / "hz.npy", "divert.half_width_m=[60.0, 0.0]")
+    assert res.exit_code == 0, res.output  # no area to hatch: the figure marks the hazards
+    assert (out / "figures" / "retarget_divert_map.png").is_file()
+    s = json.loads((out / "summary.json").read_text())
+    assert s["closed_loop"]["retarget"]["candidates"] == 7
+    assert s["closed_loop"]["retarget"]["decision_wall_s"] > 0
+    res, out = _lunar(tmp_path, maps / "hz.npy", "divert.center_m=[100.0, 20.0, 199.0]",
+                      name="high")  # fmt: skip
+    assert res.exit_code == 2 and "divert.center_m" in res.output, res.output
+    assert not out.exists()

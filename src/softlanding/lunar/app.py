@@ -194,6 +194,8 @@ def _run_locked(cfg: LunarConfig, out: Path | str, echo: Callable[[str], Any]) -
     err = xN - target
     fuel = float(veh.mass_kg - m_nodes[-1])
     field = "retarget.site_m" if cfg.retarget.enabled else "target.site_m"
+    if cfg.retarget.hazard_aware:  # the site was chosen, not given
+        field = "retarget.policy"
     check_feasible(cfg, peak, fuel, float(np.min(r_nodes[:, 2] - site_force[2])), field)
     t_fall, r_td, v_td = (np.asarray(a) for a in free_fall(xN[:3], xN[3:], site_force[2], params))
     traj = LandingTrajectory(
@@ -391,9 +393,9 @@ def _fly_closed_loop(cfg: LunarConfig, settings: Any) -> tuple[Any, Any, dict[st
     )
     fly = make_closed_loop(settings, trace=True)
     decision = None
-    t0 = time.perf_counter()
     if cfg.retarget.hazard_aware:  # the flight up to the decision, then the decision itself
         disp, decision = _hazard_decision(cfg, settings, disp, fly)
+    t0 = time.perf_counter()  # (with a decision, the flight function is compiled already)
     outc, tr = jax.block_until_ready(fly(disp, None))
     cl_wall = time.perf_counter() - t0
     t0 = time.perf_counter()
@@ -441,8 +443,9 @@ def _events_and_sites(cfg: LunarConfig, decision: Any) -> tuple[tuple, tuple]:
     new = cfg.retarget.site_m if decision is None else decision.site_m
     if not cfg.retarget.enabled or new is None:
         return (), (("site", np.asarray(tg.site_m)),)
+    t = float(cfg.retarget.time_s) if decision is None else decision.time_s  # the cycle's
     return (
-        ((float(cfg.retarget.time_s), "re-targeting"),),
+        ((t, "re-targeting"),),
         (("initial site", np.asarray(tg.site_m)), ("new site", np.asarray(new))),
     )
 

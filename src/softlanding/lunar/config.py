@@ -31,7 +31,7 @@ from softlanding.io.config import StrictModel
 from softlanding.lunar.closed_loop import ClosedLoopSettings
 from softlanding.lunar.descent import DescentSolution, solve_descent
 from softlanding.lunar.descent_loop import DescentGuidance, chosen_flight_time
-from softlanding.lunar.divert import DivertSpec
+from softlanding.lunar.divert import DivertSpec, site_grid
 from softlanding.lunar.model import R_MOON_M
 
 #: Lunar escape speed [m/s], 2.38 km/s (NASA Moon Fact Sheet).
@@ -363,11 +363,21 @@ def check_config(cfg: LunarConfig, closed_loop: bool = False) -> None:
                 f"must be < 1 - vehicle.min_thrust_N / vehicle.max_thrust_N ({top:g})",
                 got=g.thrust_margin,
             )
-    if cfg.retarget.hazard_aware:  # the raster is read before anything is computed
+    if cfg.retarget.hazard_aware:  # the raster and the candidates, before anything is computed
         from softlanding.lunar.hazard import load_hazard_map
 
         r = cfg.retarget
         load_hazard_map(r.hazard_map, r.hazard_extent_m, r.safe_threshold, r.hazard_offset_m)
+        cands = candidate_sites(cfg)
+        top = float(np.max(cands[:, 2])) + tg.cutoff_altitude_m
+        if z0 < top:
+            field = "divert.sites_m" if cfg.divert.sites_m is not None else "divert.center_m"
+            zmax = z0 - tg.cutoff_altitude_m
+            raise InputError(
+                field,
+                "candidate sites must lie at least target.cutoff_altitude_m below "
+                f"initial.position_m (z <= {zmax:g} m)",
+            )
     if cfg.retarget.enabled and cfg.retarget.site_m is not None:
         site = cfg.retarget.site_m
         if z0 < site[2] + tg.cutoff_altitude_m:
@@ -378,6 +388,23 @@ def check_config(cfg: LunarConfig, closed_loop: bool = False) -> None:
             )
     if closed and g.flight_time_s != "free":
         check_closed_loop(cfg, float(g.flight_time_s))
+
+
+def candidate_sites(cfg: LunarConfig) -> np.ndarray:
+    """Candidate sites ``(K, 3)`` [m] of the ``divert`` section: ``divert.sites_m``, or its grid
+    around ``divert.center_m`` (default ``target.site_m``); :class:`InputError` naming the key
+    for an empty list or a grid of more than :data:`~softlanding.lunar.divert.MAX_SITES`."""
+    d = cfg.divert
+    if d.sites_m is not None:
+        if not d.sites_m:
+            raise InputError("divert.sites_m", "must list at least one site [x, y, z] m",
+                             got=d.sites_m)  # fmt: skip
+        return np.asarray(d.sites_m, dtype=float).reshape(-1, 3)
+    center = cfg.target.site_m if d.center_m is None else d.center_m
+    try:
+        return site_grid(center, d.half_width_m, d.spacing_m)
+    except ValueError as exc:
+        raise InputError("divert.spacing_m", str(exc), got=d.spacing_m) from None
 
 
 def check_closed_loop(cfg: LunarConfig, flight_time_s: float) -> None:

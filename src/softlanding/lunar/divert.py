@@ -26,7 +26,7 @@ Exactly the single solve of the same problem, so that a map cell and a one-off s
 Flight time of a map
 --------------------
 ``flight_time_s`` is a number (every site is flown in that time) or ``"free"`` (every site
-searches its own optimum, 36 fixed-time solves per site: about 40x the cost of a fixed time).
+searches its own optimum, 36 fixed-time solves per site).
 The CLI's default, ``divert.flight_time_s = "nominal"``, is the time to go of the nominal
 descent at the divert state (:func:`softlanding.lunar.divert_app.divert_setup`), i.e. "land
 there instead, in the time left".
@@ -77,7 +77,7 @@ from softlanding.lunar.descent import (
     flight_time_bracket,
 )
 from softlanding.lunar.guidance import make_guidance_core
-from softlanding.lunar.model import LanderParams, make_params
+from softlanding.lunar.model import BODIES, LanderParams
 
 __all__ = [
     "COLUMNS",
@@ -127,6 +127,12 @@ COLUMNS = {
 }
 
 
+#: :class:`LanderParams` values of the default lander: Isp 315 s (report §3.4), the Moon's
+#: central gravity (``make_params()``; plain floats, so that importing computes nothing).
+_MOON_CENTRAL = (315.0, BODIES["moon"].mu_m3_s2, BODIES["moon"].radius_m, 0.0,
+                 BODIES["moon"].surface_gravity_mps2)  # fmt: skip
+
+
 @dataclass(frozen=True)
 class DivertSpec:
     """Everything that defines one site's landing problem except the site (hashable).
@@ -154,7 +160,7 @@ class DivertSpec:
     flight_time_s: float | str
     steps: int = 100
     cutoff_altitude_m: float = 2.0
-    lander: tuple[float, ...] = tuple(float(v) for v in make_params())
+    lander: tuple[float, ...] = _MOON_CENTRAL
     constrained: bool = False
     objective: str = "energy"
     thrust_min_N: float = 0.0
@@ -602,7 +608,9 @@ def divert_map(
     if batching not in ("map", "vmap"):
         raise ValueError(f"batching must be 'map' or 'vmap' (got {batching!r})")
     K = sites.shape[0]
-    chunk_size = min(int(chunk_size), K)
+    # fewer sites than a chunk: the next power of two (a caller whose site count varies from
+    # call to call compiles a handful of programs, not one per count)
+    chunk_size = min(int(chunk_size), 1 << max(K - 1, 0).bit_length())
     n_dev = len(jax.devices())
     d = n_dev if devices is None else int(devices)
     if not 1 <= d <= n_dev:

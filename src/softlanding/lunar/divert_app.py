@@ -13,8 +13,9 @@ problem (:class:`~softlanding.lunar.divert.DivertSpec`) and its candidate sites;
 The divert state (docs/divert.md): ``divert.position_m`` / ``velocity_mps`` / ``mass_kg`` when
 given (at time ``divert.time_s``), else the nominal descent at ``divert.time_s``: the open-loop
 plan of ``softlanding lunar`` for the configuration (report energy guidance, or the constrained
-guidance when the configuration asks for it), re-integrated with 20 RK4 steps per interval
-from the initial state to ``divert.time_s`` under its zero-order-hold thrust. The map's flight
+guidance when the configuration asks for it), re-integrated with ``guidance.resim_substeps``
+RK4 steps per interval from the initial state to ``divert.time_s`` under its zero-order-hold
+thrust. The map's flight
 time ``"nominal"`` is that descent's time to go, ``t_f - divert.time_s``.
 """
 
@@ -33,13 +34,14 @@ from softlanding.core.errors import InputError
 from softlanding.io.run_folder import RunFolder, RunLock, check_out_dir, is_run_folder, write_json
 from softlanding.lunar.config import (
     LunarConfig,
+    candidate_sites,
     check_config,
     constrained_guidance,
     divert_spec,
     guidance_limits,
 )
 from softlanding.lunar.descent import infeasible_input_error, solve_descent
-from softlanding.lunar.divert import DivertMap, DivertSpec, divert_map, site_grid
+from softlanding.lunar.divert import DivertMap, DivertSpec, divert_map
 from softlanding.lunar.guidance import resimulate, solve_guidance
 from softlanding.lunar.model import make_params
 
@@ -136,28 +138,21 @@ def divert_setup(cfg: LunarConfig) -> tuple[DivertSpec, np.ndarray, dict[str, An
                 f"({tf - MIN_TIME_TO_GO_S:.2f} s)",
                 got=t0,
             )
-        x0 = state_on_plan(t, x_init, u, params, t0)
+        x0 = state_on_plan(t, x_init, u, params, t0, g.resim_substeps)
         source = "nominal descent"
         tgo = tf - t0 if d.flight_time_s == "nominal" else d.flight_time_s
     if tgo != "free" and not tgo >= MIN_TIME_TO_GO_S:
+        given = d.flight_time_s not in ("nominal", "free")
         raise InputError(
-            "divert.time_s",
-            f"leaves {tgo:.2f} s to go (< {MIN_TIME_TO_GO_S:g} s)",
-            got=t0,
+            "divert.flight_time_s" if given else "divert.time_s",
+            f"must be >= {MIN_TIME_TO_GO_S:g} s"
+            if given
+            else f"leaves {tgo:.2f} s to go (< {MIN_TIME_TO_GO_S:g} s)",
+            got=d.flight_time_s if given else t0,
         )
     if not np.all(np.isfinite(x0)):
         raise InputError("divert", "the divert state is not finite", got=x0.tolist())
-    if d.sites_m is not None:
-        if not d.sites_m:
-            raise InputError("divert.sites_m", "must list at least one site [x, y, z] m",
-                             got=d.sites_m)  # fmt: skip
-        sites = np.asarray(d.sites_m, dtype=float)
-    else:
-        center = tg.site_m if d.center_m is None else d.center_m
-        try:
-            sites = site_grid(center, d.half_width_m, d.spacing_m)
-        except ValueError as exc:
-            raise InputError("divert.spacing_m", str(exc), got=d.spacing_m) from None
+    sites = candidate_sites(cfg)
     top = float(np.max(sites[:, 2])) + tg.cutoff_altitude_m
     if x0[2] < top:
         field = "divert.sites_m" if d.sites_m is not None else "divert.center_m"

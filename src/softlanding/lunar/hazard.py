@@ -5,7 +5,7 @@ plane, as a hazard-detection system (a lidar slope/roughness map, a shadow map) 
 
 * **File.** A grayscale PNG (8 or 16 bit; RGB(A) is turned to gray by the mean of its colour
   channels, alpha is ignored; values scaled to ``[0, 1]``, white = 1) or a ``.npy`` file with
-  a 2-D array of finite numbers (``numpy.save``; no pickles).
+  a 2-D array of finite numbers or booleans (True = 1, safe; ``numpy.save``; no pickles).
 * **Orientation.** Row 0 is the *north* edge (largest ``y``), column 0 the *west* edge
   (smallest ``x``): the array reads like the picture, as ``matplotlib.pyplot.imshow(a,
   extent=extent)`` draws it with its default ``origin="upper"``.
@@ -118,6 +118,8 @@ def load_hazard_map(
     else:
         raise InputError(field, "must be a .png or .npy file", got=str(path))
     values = np.asarray(values)
+    if values.dtype == bool:  # a safety mask: True = safe
+        values = values.astype(float)
     if values.ndim != 2 or 0 in values.shape:
         raise InputError(field, f"{p}: must hold a 2-D raster (got shape {values.shape})")
     if not np.issubdtype(values.dtype, np.number) or not np.all(np.isfinite(values)):

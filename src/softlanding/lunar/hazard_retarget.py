@@ -38,14 +38,18 @@ import jax.numpy as jnp
 import numpy as np
 
 from softlanding.lunar.closed_loop import ClosedLoopSettings
-from softlanding.lunar.config import LunarConfig, constrained_guidance, divert_spec
-from softlanding.lunar.divert import DivertMap, DivertSpec, divert_map, site_grid, site_solver
+from softlanding.lunar.config import (
+    LunarConfig,
+    candidate_sites,
+    constrained_guidance,
+    divert_spec,
+)
+from softlanding.lunar.divert import DivertMap, DivertSpec, divert_map, site_solver
 from softlanding.lunar.hazard import HazardMap, load_hazard_map
 from softlanding.lunar.model import make_params
 
 __all__ = [
     "RetargetDecision",
-    "candidate_sites",
     "choose_site",
     "decision_spec",
     "hazard_of",
@@ -63,16 +67,6 @@ def hazard_of(cfg: LunarConfig) -> HazardMap:
     if r.hazard_map is None or r.hazard_extent_m is None:
         raise ValueError("the configuration has no hazard map")
     return load_hazard_map(r.hazard_map, r.hazard_extent_m, r.safe_threshold, r.hazard_offset_m)
-
-
-def candidate_sites(cfg: LunarConfig) -> np.ndarray:
-    """Candidate sites ``(K, 3)`` [m]: ``divert.sites_m`` or the ``divert`` grid around
-    ``divert.center_m`` (default ``target.site_m``)."""
-    d = cfg.divert
-    if d.sites_m is not None:
-        return np.asarray(d.sites_m, dtype=float).reshape(-1, 3)
-    center = cfg.target.site_m if d.center_m is None else d.center_m
-    return site_grid(center, d.half_width_m, d.spacing_m)
 
 
 def decision_spec(
@@ -100,7 +94,8 @@ class RetargetDecision:
     when none); ``time_s`` the decision cycle's time [s]; ``table`` the map over every
     candidate (a ``safe`` column; unsafe candidates are not solved: status ``"unsafe"``);
     ``map`` the solved :class:`~softlanding.lunar.divert.DivertMap` of the safe ones (None when
-    no candidate is safe)."""
+    no candidate is safe; a safe candidate the lander is already below is ``infeasible``,
+    unsolved); ``wall_s`` the decision's time (the map's compilation included)."""
 
     status: str
     site_m: tuple[float, float, float] | None
@@ -110,6 +105,7 @@ class RetargetDecision:
     map: DivertMap | None
     safe_count: int
     reachable_safe_count: int
+    wall_s: float = 0.0
 
     def summary(self) -> dict[str, Any]:
         """The ``retarget`` block of ``summary.json``."""
@@ -127,6 +123,9 @@ class RetargetDecision:
             "safe_candidates": self.safe_count,
             "reachable_safe_candidates": self.reachable_safe_count,
             "decision_state": list(self.state),
+            "decision_wall_s": self.wall_s,
+            "map_compile_s": None if self.map is None else self.map.compile_s,
+            "map_solve_s": None if self.map is None else self.map.solve_s,
         }
 
 
@@ -139,10 +138,13 @@ def choose_site(
     chunk_size: int = 256,
 ) -> RetargetDecision:
     """The decision of one flight (module docstring) from the navigated state at ``t_j``."""
+    import time
+
     import pandas as pd
 
     from softlanding.lunar.divert import STATUS_NAMES
 
+    t_start = time.perf_counter()
     cands = candidate_sites(cfg)
     safe = hazard.is_safe(cands[:, 0], cands[:, 1])
     spec = decision_spec(cfg, settings, x_nav, t_j)
@@ -161,11 +163,16 @@ def choose_site(
             "dual_iterations": np.int32(0),
         }
     )
+    # a safe site the lander is already below (plus the cut-off height) cannot be reached
+    below = cands[:, 2] + spec.cutoff_altitude_m > spec.x0[2]
+    table.loc[safe & below, "status"] = "infeasible"
+    table.loc[safe & below, "status_code"] = np.int32(STATUS_NAMES.index("infeasible"))
+    solve = safe & ~below
     m = None
-    if safe.any():
-        m = divert_map(spec, cands[safe], chunk_size=chunk_size)
+    if solve.any():
+        m = divert_map(spec, cands[solve], chunk_size=chunk_size)
         for col in m.table.columns:
-            table.loc[safe, col] = m.table[col].to_numpy()
+            table.loc[solve, col] = m.table[col].to_numpy()
     table["feasible"] = table["feasible"].astype(bool)
     table["safe"] = safe
     ok = table["feasible"].to_numpy()
@@ -182,6 +189,7 @@ def choose_site(
         map=m,
         safe_count=int(safe.sum()),
         reachable_safe_count=int(ok.sum()),
+        wall_s=time.perf_counter() - t_start,
     )
 
 

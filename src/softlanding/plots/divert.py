@@ -57,10 +57,13 @@ def divert_map_figure(table: Any, summary: dict[str, Any], hazard: Any = None) -
                        linewidths=1.6)  # fmt: skip
             what = "safe and reachable" if hazard is not None else "reachable"
             ax.plot([], [], color="crimson", lw=1.6, label=f"{what} boundary")
-        if hazard is not None:
+        if hazard is not None and ux.size >= 2 and uy.size >= 2:
             unsafe = ~np.asarray(hazard, dtype=bool).reshape(shape)
             ax.contourf(ux, uy, unsafe.astype(float), levels=[0.5, 1.5], colors="none",
                         hatches=["xx"])  # fmt: skip
+        elif hazard is not None:  # one row or column of sites: no area to hatch
+            unsafe = ~np.asarray(hazard, dtype=bool)
+            ax.scatter(x[unsafe], y[unsafe], marker="x", c="k", s=14, label="hazard")
     else:
         ax.scatter(x[~ok], y[~ok], c="0.7", s=18, marker="s", label="unreachable")
         mesh = ax.scatter(x[ok], y[ok], c=fuel[ok], cmap="viridis", s=24, vmin=vmin, vmax=vmax)

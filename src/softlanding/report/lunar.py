@@ -75,6 +75,8 @@ def events(run: Run) -> list[tuple[float, str]]:
     """``(time [s], label)`` of the re-targeting decision, when one was configured."""
     t = num(dig(run.config, "retarget", "time_s"))
     decision = dig(run.summary, "closed_loop", "retarget", "status")
+    if decision is not None:  # the guidance cycle that decided, at or after time_s
+        t = num(dig(run.summary, "closed_loop", "retarget", "decision_time_s")) or t
     if t is not None and decision == "no_safe_reachable_site":
         return [(t, "hazard decision: no safe reachable site (target kept)")]
     site = new_site(run)
