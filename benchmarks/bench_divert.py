@@ -182,11 +182,13 @@ def main() -> None:
         "Reading: a site of the map costs what its solve costs inside one compiled program, "
         "without the Python call, argument checks and result conversion of a single solve; "
         "the two host devices each take half of a chunk. In the `jax.vmap` layout every lane "
-        "runs until the slowest lane of its chunk has converged: the energy solves all take "
-        "the same 2 iterations and pay little for it, the constrained solves' dual iterations "
+        "runs until the slowest lane of its chunk is done, at every level of the solve's "
+        "nested loops: the energy solves all take the same 2 iterations and pay little for "
+        "it, the constrained solves' outer iterations, dual Newton steps and line searches "
         "differ from site to site (an infeasible site ends at once on its weak-duality "
-        "certificate, a boundary site takes the most), and the vmapped chunk pays the most "
-        "every time, which is why `lax.map` is the CPU default (docs/divert.md).",
+        "certificate, a boundary site takes the most). The measured gap of the constrained "
+        "solve is larger than that alone explains and was not profiled further; `lax.map` is "
+        "the CPU default (docs/divert.md).",
     ]
     path = update_section("divert", "\n".join(body))
     print(f"wrote {path}")
