@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import statistics
 import sys
 import time
 from pathlib import Path
@@ -58,13 +57,20 @@ def grid(n_sites: int, half_width_m: float) -> np.ndarray:
     return np.stack([xx.ravel(), yy.ravel(), np.zeros(xx.size)], axis=1)
 
 
-def _median(fn, repeats: int) -> float:
-    out = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        out.append(time.perf_counter() - t0)
-    return statistics.median(out)
+def _loop_s(calls) -> float:
+    """Mean time [s] of the zero-argument ``calls`` in a Python loop, after one to compile."""
+    calls[0]()
+    t0 = time.perf_counter()
+    for c in calls:
+        c()
+    return (time.perf_counter() - t0) / len(calls)
+
+
+def _layouts(spec: DivertSpec, sub: np.ndarray, chunk: int) -> dict:
+    """Time per site [s] of ``sub`` in the vmap and the lax.map layout of a chunk."""
+    vm = divert_map(spec, sub, chunk_size=chunk, batching="vmap")
+    mp = divert_map(spec, sub, chunk_size=chunk, batching="map")
+    return {"vmap_s": vm.solve_s / len(sub), "map_sub_s": mp.solve_s / len(sub), "sub": len(sub)}
 
 
 def energy_case(n: int) -> dict:
@@ -73,22 +79,15 @@ def energy_case(n: int) -> dict:
     sites = grid(n, 500.0)
     m = divert_map(spec, sites, chunk_size=256)
     sample = sites[np.linspace(0, len(sites) - 1, 50).astype(int)]
-    solve_guidance(np.array(X0), sample[0], 2.0, 54.0, 100, params)  # compile
-    t0 = time.perf_counter()
-    for s in sample:
-        solve_guidance(np.array(X0), s, 2.0, 54.0, 100, params)
-    loop = (time.perf_counter() - t0) / len(sample)
-    sub = sites[:512]
-    vm = divert_map(spec, sub, chunk_size=256, batching="vmap")
-    mp = divert_map(spec, sub, chunk_size=256, batching="map")
+    loop = _loop_s(
+        [lambda s=s: solve_guidance(np.array(X0), s, 2.0, 54.0, 100, params) for s in sample]
+    )
     return {
         "name": "energy (report guidance, 54 s)",
         "map": m,
         "loop_s": loop,
         "loop_core_s": None,
-        "vmap_s": vm.solve_s / len(sub),
-        "map_sub_s": mp.solve_s / len(sub),
-        "sub": len(sub),
+        **_layouts(spec, sites[:512], 256),
     }
 
 
@@ -113,28 +112,14 @@ def fuel_case(n: int) -> dict:
         return solve_descent(np.array(X0), s, 2.0, 30.0, 100, params, objective="fuel",
                              diagnose=False, **kw, **extra)  # fmt: skip
 
-    single(sample[0])  # compile
-    t0 = time.perf_counter()
-    for s in sample:
-        single(s)
-    loop = (time.perf_counter() - t0) / len(sample)
-    cores = [single(s, compiled_call=True) for s in sample]
-    cores[0]()
-    t0 = time.perf_counter()
-    for c in cores:
-        c()
-    core = (time.perf_counter() - t0) / len(sample)
-    sub = sites[np.linspace(0, len(sites) - 1, 64).astype(int)]
-    vm = divert_map(spec, sub, chunk_size=64, batching="vmap")
-    mp = divert_map(spec, sub, chunk_size=64, batching="map")
+    loop = _loop_s([lambda s=s: single(s) for s in sample])
+    core = _loop_s([single(s, compiled_call=True) for s in sample])
     return {
         "name": "fuel, thrust bounds + pointing + glide slope (30 s)",
         "map": m,
         "loop_s": loop,
         "loop_core_s": core,
-        "vmap_s": vm.solve_s / len(sub),
-        "map_sub_s": mp.solve_s / len(sub),
-        "sub": len(sub),
+        **_layouts(spec, sites[np.linspace(0, len(sites) - 1, 64).astype(int)], 64),
     }
 
 

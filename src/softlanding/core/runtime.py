@@ -287,3 +287,21 @@ def xla_settings() -> str:
             if f.startswith(("--xla_cpu_", "--xla_backend_extra_options"))
         )
     )
+
+
+def library_versions() -> dict[str, str]:
+    """Versions of the libraries that compute a result (softlanding, JAX, jaxlib, which
+    carries XLA, and NumPy): what a Dask worker and its client must share."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    import jax
+
+    import softlanding
+
+    out = {"softlanding": softlanding.__version__, "jax": jax.__version__}
+    for pkg in ("jaxlib", "numpy"):
+        try:
+            out[pkg] = version(pkg)
+        except PackageNotFoundError:
+            out[pkg] = "missing"
+    return out

@@ -63,6 +63,7 @@ import numpy as np
 from jax.sharding import Mesh
 from jax.sharding import PartitionSpec as P
 
+from softlanding.core.runtime import library_versions
 from softlanding.gmpsp import Status
 from softlanding.gmpsp.constrained import (
     CStatus,
@@ -369,8 +370,8 @@ def site_solver(spec: DivertSpec) -> Callable[..., dict[str, jax.Array]]:
 
 def program_key(spec: DivertSpec) -> DivertSpec:
     """``spec`` with its runtime values (state, start time, flight time, planning thrust
-    limit, free flight-time bracket) replaced by placeholders: the key of the compiled chunk,
-    so that one program serves a new state (a hazard-detection loop calling the map at every
+    limit, free flight-time bracket) set to fixed stand-in values: the key of the compiled
+    chunk, so that one program serves a new state (a hazard-detection loop calling the map at every
     cycle compiles once)."""
     return dataclasses.replace(
         spec,
@@ -472,23 +473,17 @@ def compile_chunk(spec: DivertSpec, chunk_size: int, batching: str, devices: int
     return time.perf_counter() - t0
 
 
-def worker_versions() -> dict[str, str]:
-    """Versions of the code that solves a chunk (softlanding, JAX, jaxlib, NumPy)."""
-    from softlanding.montecarlo.campaign import _versions
-
-    return _versions()
-
-
 def chunk_task(
     spec_json: str, sites: np.ndarray, chunk_size: int, batching: str
 ) -> tuple[dict[str, np.ndarray], dict[str, str]]:
     """A Dask task: one chunk on a worker (one device; the spec travels as JSON). Returns the
-    raw arrays and :func:`worker_versions`, so the client can refuse other code's results."""
+    raw arrays and :func:`~softlanding.core.runtime.library_versions`, so the client can
+    refuse results of other code."""
     import softlanding
 
     softlanding.configure()  # float64 and the XLA set-up in a worker process
     spec = DivertSpec.from_json(spec_json)
-    return solve_chunk(spec, np.asarray(sites), chunk_size, batching), worker_versions()
+    return solve_chunk(spec, np.asarray(sites), chunk_size, batching), library_versions()
 
 
 # ----------------------------------------------------------------------------- the map
@@ -633,7 +628,7 @@ def divert_map(
         from distributed import as_completed
 
         text = spec.to_json()
-        mine = worker_versions()
+        mine = library_versions()
         futures = {
             client.submit(chunk_task, text, sites[s : s + chunk_size], chunk_size, batching,
                           pure=False): j

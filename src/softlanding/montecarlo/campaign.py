@@ -62,25 +62,12 @@ from jax.sharding import PartitionSpec as P
 import softlanding
 from softlanding.core.errors import InputError
 from softlanding.core.prng import run_key
-from softlanding.core.runtime import require_x64, xla_settings
+from softlanding.core.runtime import library_versions, require_x64, xla_settings
 from softlanding.montecarlo.adapter import Adapter, adapter_ref, load_adapter
 from softlanding.montecarlo.config import campaign_model, criteria_of, resolve_campaign
 from softlanding.montecarlo.dispersions import SAMPLE_TAG, SIMULATE_TAG, Resolved, sample_one
 
 FORMAT_VERSION = 1
-
-
-def _versions() -> dict[str, str]:
-    """Versions of the libraries that compute a chunk (jaxlib carries XLA)."""
-    from importlib.metadata import PackageNotFoundError, version
-
-    out = {"softlanding": softlanding.__version__, "jax": jax.__version__}
-    for pkg in ("jaxlib", "numpy"):
-        try:
-            out[pkg] = version(pkg)
-        except PackageNotFoundError:
-            out[pkg] = "missing"
-    return out
 
 
 def program_fingerprint(lowered: Any) -> str:
@@ -152,7 +139,7 @@ class Campaign:
         """Identity of the results of every run (see the module docstring)."""
         ident = {
             "format": FORMAT_VERSION,
-            "versions": _versions(),
+            "versions": library_versions(),
             "backend": jax.default_backend(),
             "xla": xla_settings(),
             "adapter": self.ref,
@@ -345,7 +332,6 @@ def run_chunk_task(vehicle: str, cfg_text: str, i: int) -> tuple[int, dict[str, 
     return i, compute_chunk(c, i), c.hash
 
 
-
 def vehicle_name(ref: str) -> str:
     """The shortest name of the adapter ``ref`` on the command line (``lunar`` for a built-in
     one, else ``module:attribute`` itself)."""
@@ -369,4 +355,3 @@ def campaign_toml(c: Campaign) -> str:
         f"# Replay run K: softlanding montecarlo {name} --config campaign.toml --replay K\n"
     )
     return head + dump_toml(cfg)
-
